@@ -1,0 +1,273 @@
+"""One documented tree of run parameters, validated in one place.
+
+Every run is described by a :class:`RunConfig`: the scene (a frozen dataclass defined by
+its scene module), the fluid, the numerics, the simulated time and the output location.
+Defaults follow the reference paper (shared/seed, "the seed"): Tait EOS with gamma = 7 and
+rho0 = 1000 kg/m^3, speed of sound about 30 m/s, Courant number 0.3, Shepard filter every
+35 steps, h = dp (coef_h = 1), cubic-spline kernel with support 2h.
+
+:func:`validate` rejects bad values before any compute, naming the parameter, its value
+and the allowed range. :func:`canonical_json` and :func:`run_id` give a content address
+that depends on the physics and numerics only (never on names, order or output paths).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field, fields, is_dataclass, replace
+from typing import Any, Mapping
+
+#: Bumped whenever the meaning of a parameter changes, so that old run_ids do not collide.
+SCHEMA_VERSION = 1
+
+
+class ConfigError(ValueError):
+    """A configuration value is invalid; the message names parameter, value and range."""
+
+
+@dataclass(frozen=True)
+class FluidConfig:
+    """Weakly compressible water (seed Eq. 5)."""
+
+    rho0: float = 1000.0
+    """Reference density at the free surface [kg/m^3]."""
+    gamma: float = 7.0
+    """Polytropic exponent of Tait's equation [1]."""
+    sound_speed: float = 30.0
+    """Artificial speed of sound c0 at rho0 [m/s]; the seed uses about 30 m/s."""
+    gravity: float = 9.81
+    """Magnitude of gravity, acting along -z [m/s^2]."""
+
+    @property
+    def tait_b(self) -> float:
+        """B = c0^2 rho0 / gamma [Pa] (seed Eq. 5)."""
+        return self.sound_speed**2 * self.rho0 / self.gamma
+
+
+@dataclass(frozen=True)
+class NumericsConfig:
+    """Discretisation and the numerical method (seed section 1)."""
+
+    dp: float = 0.0045
+    """Initial particle spacing Delta p0 [m]; the resolution knob (seed: 4.5 mm calibrated)."""
+    coef_h: float = 1.0
+    """Smoothing length h = coef_h * dp; kernel support is 2h (seed: h = dp)."""
+    alpha: float = 0.0
+    """Monaghan artificial-viscosity coefficient (seed Eq. 3); the seed's best is 0."""
+    courant: float = 0.3
+    """Courant number of the variable time step (seed: 0.3)."""
+    shepard_every: int = 35
+    """Apply the Shepard density filter (seed Eqs. 6-7) every N steps; 0 switches it off."""
+    wall_density_floor: bool = True
+    """Keep wall-particle density >= rho0, as DualSPHysics does, so walls never attract fluid."""
+    rho_min_ratio: float = 0.7
+    """Fluid whose density falls below this fraction of rho0 is taken out of the run."""
+    rho_max_ratio: float = 1.3
+    """Fluid whose density rises above this fraction of rho0 is taken out of the run."""
+
+    @property
+    def h(self) -> float:
+        """Smoothing length [m]."""
+        return self.coef_h * self.dp
+
+
+@dataclass(frozen=True)
+class TimeConfig:
+    """How long to simulate and how often to sample."""
+
+    t_end: float = 1.0
+    """Simulated time [s]."""
+    output_interval: float = 0.01
+    """Interval between samples of the run's probes [s]."""
+    max_steps: int = 0
+    """Stop after this many steps even before t_end; 0 = no limit."""
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    """Where results go. Not part of the run's identity (excluded from run_id)."""
+
+    directory: str = "results"
+    """Folder that receives run files [path]."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything one run needs. ``scene`` is a scene dataclass (see sphflow.scenes)."""
+
+    scene: Any
+    fluid: FluidConfig = field(default_factory=FluidConfig)
+    numerics: NumericsConfig = field(default_factory=NumericsConfig)
+    time: TimeConfig = field(default_factory=TimeConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _check(name: str, value, ok: bool, allowed: str) -> None:
+    if not ok:
+        raise ConfigError(f"{name} = {value!r} is out of range: allowed {allowed}")
+
+
+def _finite(name: str, value) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"{name} = {value!r} is not a finite number")
+
+
+def validate(config: RunConfig) -> RunConfig:
+    """Check every parameter; raise :class:`ConfigError` on the first bad one.
+
+    Returns the config unchanged so that calls can be chained.
+    """
+    f, n, t = config.fluid, config.numerics, config.time
+    for group, obj in (("fluid", f), ("numerics", n), ("time", t)):
+        for fld in fields(obj):
+            value = getattr(obj, fld.name)
+            if fld.type in ("float", "int"):
+                _finite(f"{group}.{fld.name}", value)
+    _check("fluid.rho0", f.rho0, f.rho0 > 0, "> 0 kg/m^3")
+    _check("fluid.gamma", f.gamma, f.gamma > 1, "> 1")
+    _check("fluid.sound_speed", f.sound_speed, f.sound_speed > 0, "> 0 m/s")
+    _check("fluid.gravity", f.gravity, f.gravity >= 0, ">= 0 m/s^2")
+    _check("numerics.dp", n.dp, n.dp > 0, "> 0 m")
+    _check("numerics.coef_h", n.coef_h, 0.5 <= n.coef_h <= 3.0, "[0.5, 3]")
+    _check("numerics.alpha", n.alpha, n.alpha >= 0, ">= 0")
+    _check("numerics.courant", n.courant, 0 < n.courant < 1, "(0, 1)")
+    _check(
+        "numerics.shepard_every",
+        n.shepard_every,
+        isinstance(n.shepard_every, int) and not isinstance(n.shepard_every, bool) and n.shepard_every >= 0,
+        "an integer >= 0 (0 = off)",
+    )
+    _check("numerics.rho_min_ratio", n.rho_min_ratio, 0 < n.rho_min_ratio < 1, "(0, 1)")
+    _check("numerics.rho_max_ratio", n.rho_max_ratio, 1 < n.rho_max_ratio < 10, "(1, 10)")
+    _check("time.t_end", t.t_end, t.t_end > 0, "> 0 s")
+    _check("time.output_interval", t.output_interval, 0 < t.output_interval <= t.t_end, f"(0, t_end = {t.t_end}] s")
+    _check("time.max_steps", t.max_steps, isinstance(t.max_steps, int) and t.max_steps >= 0, "an integer >= 0")
+
+    scene = config.scene
+    scene.validate(config)
+    speed = scene.max_flow_speed(config)
+    if f.sound_speed < 10.0 * speed:
+        raise ConfigError(
+            f"fluid.sound_speed = {f.sound_speed!r} m/s is too low for scene {scene.name!r}: its expected "
+            f"maximum flow speed is {speed:.3g} m/s and weak compressibility needs c0 >= 10 x that, "
+            f"i.e. allowed >= {10.0 * speed:.3g} m/s"
+        )
+    return config
+
+
+# --------------------------------------------------------------------------- identity
+
+
+def _normalise(value):
+    """Make a value JSON-canonical: floats to 12 significant digits, tuples to lists."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return value
+    if isinstance(value, int):
+        return value
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return repr(value)
+        return float(f"{value:.12g}")
+    if isinstance(value, Mapping):
+        return {str(k): _normalise(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_normalise(v) for v in value]
+    if is_dataclass(value):
+        return {fld.name: _normalise(getattr(value, fld.name)) for fld in fields(value)}
+    raise TypeError(f"cannot put {type(value).__name__} into a canonical configuration")
+
+
+def to_dict(config: RunConfig, include_output: bool = True) -> dict:
+    """The fully resolved configuration as plain data (what is saved with every run)."""
+    d = {
+        "schema_version": SCHEMA_VERSION,
+        "scene": {"name": config.scene.name, **_normalise(config.scene)},
+        "fluid": _normalise(config.fluid),
+        "numerics": _normalise(config.numerics),
+        "time": _normalise(config.time),
+    }
+    if include_output:
+        d["output"] = _normalise(config.output)
+    return d
+
+
+def canonical_json(config: RunConfig) -> str:
+    """Sorted-key, whitespace-free JSON of everything that defines the run (no output paths)."""
+    return json.dumps(to_dict(config, include_output=False), sort_keys=True, separators=(",", ":"))
+
+
+def run_id(config: RunConfig) -> str:
+    """First 12 hex digits of the sha256 of :func:`canonical_json`."""
+    return hashlib.sha256(canonical_json(config).encode()).hexdigest()[:12]
+
+
+# --------------------------------------------------------------------------- building from data
+
+
+def dataclass_from_mapping(cls, data: Mapping, where: str):
+    """Build a frozen dataclass from a mapping, rejecting unknown keys and wrong types."""
+    known = {fld.name: fld for fld in fields(cls)}
+    kwargs = {}
+    for key, value in data.items():
+        if key not in known:
+            raise ConfigError(f"{where}: unknown key {key!r}; known keys: {', '.join(sorted(known))}")
+        kwargs[key] = _coerce(value, known[key].type, f"{where}.{key}")
+    return cls(**kwargs)
+
+
+def _coerce(value, type_name, where: str):
+    type_name = type_name if isinstance(type_name, str) else getattr(type_name, "__name__", str(type_name))
+    if type_name == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} = {value!r} has the wrong type: expected true or false")
+        return value
+    if type_name == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where} = {value!r} has the wrong type: expected an integer")
+        return value
+    if type_name == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where} = {value!r} has the wrong type: expected a number")
+        return float(value)
+    if type_name == "str":
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} = {value!r} has the wrong type: expected a string")
+        return value
+    return value
+
+
+def with_overrides(config: RunConfig, overrides: Mapping[str, Any]) -> RunConfig:
+    """Return a copy with ``{"numerics.alpha": 0.1, "scene.width": 0.2}`` style overrides applied."""
+    groups = {fld.name: getattr(config, fld.name) for fld in fields(config)}
+    for dotted, value in overrides.items():
+        group, _, key = dotted.partition(".")
+        if group not in groups or not key:
+            raise ConfigError(f"override {dotted!r}: expected SECTION.KEY with SECTION one of {', '.join(groups)}")
+        obj = groups[group]
+        known = {fld.name: fld for fld in fields(obj)}
+        if key not in known:
+            raise ConfigError(f"override {dotted!r}: unknown key {key!r} in [{group}]; known: {', '.join(sorted(known))}")
+        groups[group] = replace(obj, **{key: _coerce(value, known[key].type, dotted)})
+    return RunConfig(**groups)
+
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "ConfigError",
+    "FluidConfig",
+    "NumericsConfig",
+    "TimeConfig",
+    "OutputConfig",
+    "RunConfig",
+    "validate",
+    "to_dict",
+    "canonical_json",
+    "run_id",
+    "dataclass_from_mapping",
+    "with_overrides",
+]

@@ -1,0 +1,52 @@
+"""3D dam break against a square column: the standard DualSPHysics example, used by ``sphflow bench``.
+
+Tank 1.6 x 0.67 x 0.4 m (open top); water column 0.4 x 0.67 x 0.3 m at x = 0; a column of
+0.12 x 0.12 x 0.45 m with its corner at x = 0.9, y = 0.24. Lengths are rounded to whole
+particle spacings.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from ..config import RunConfig
+from .base import SceneSetup, build_state, check_positive, inside_box, lattice, open_tank_walls, wall_layers
+
+
+@dataclass(frozen=True)
+class DamBreakObstacle:
+    name: ClassVar[str] = "dam_break_obstacle"
+    dims: int = 3
+    tank: tuple = (1.6, 0.67, 0.4)
+    water: tuple = (0.4, 0.67, 0.3)
+    obstacle_corner: tuple = (0.9, 0.24)
+    obstacle_size: tuple = (0.12, 0.12, 0.45)
+
+    def validate(self, config: RunConfig) -> None:
+        for key in ("tank", "water", "obstacle_size"):
+            for k, v in enumerate(getattr(self, key)):
+                check_positive(f"scene.{key}[{k}]", v)
+
+    def max_flow_speed(self, config: RunConfig) -> float:
+        return math.sqrt(2.0 * config.fluid.gravity * self.water[2])
+
+    def build(self, config: RunConfig) -> SceneSetup:
+        dp = config.numerics.dp
+        layers = wall_layers(config.numerics.coef_h)
+        tank = np.array(self.tank, dtype=float)
+        fluid = lattice((0, 0, 0), self.water, dp, 3)
+        walls = open_tank_walls((0, 0, 0), tank, dp, layers, 3)
+        ox, oy = self.obstacle_corner
+        sx, sy, sz = self.obstacle_size
+        # The obstacle is a solid block of wall particles on the same lattice as the tank.
+        grid = lattice((0, 0, 0), (tank[0], tank[1], sz), dp, 3)
+        block = grid[inside_box(grid, (ox, oy, -1.0), (ox + sx, oy + sy, sz), 3)]
+        state = build_state(config, fluid, np.concatenate([walls, block]), free_surface_z=self.water[2])
+        pad = (layers + 1) * dp
+        lo = (-pad, -pad, -pad)
+        hi = (tank[0] + pad, tank[1] + pad, 2.0 * tank[2])
+        return SceneSetup(state, lo, hi, 3, {"fluid_particles": len(fluid)})

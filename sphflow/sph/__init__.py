@@ -1,0 +1,1 @@
+"""The SPH solver core (numba CPU kernels) and its orchestrator."""

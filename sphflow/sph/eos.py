@@ -1,0 +1,37 @@
+"""Tait equation of state, seed Eq. 5: P = B ((rho/rho0)^gamma - 1), B = c0^2 rho0 / gamma.
+
+The pair loops need P/rho^2 and the local speed of sound c = sqrt(dP/drho) =
+c0 (rho/rho0)^((gamma-1)/2), so both are evaluated once per particle per force evaluation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True, inline="always")
+def tait_pressure(rho, rho0, tait_b, gamma):
+    """P(rho) of seed Eq. 5 [Pa]."""
+    return tait_b * ((rho / rho0) ** gamma - 1.0)
+
+
+@njit(cache=True, inline="always")
+def tait_sound_speed(rho, rho0, c0, gamma):
+    """c(rho) = sqrt(dP/drho) = c0 (rho/rho0)^((gamma-1)/2) [m/s]."""
+    return c0 * (rho / rho0) ** (0.5 * (gamma - 1.0))
+
+
+@njit(parallel=True, cache=True)
+def pressure_terms(n, rho, rho0, tait_b, gamma, c0, p_over_rho2, sound):
+    """Fill P_i/rho_i^2 and c_i for the first n particles."""
+    for i in prange(n):
+        rho_i = rho[i]
+        p_over_rho2[i] = tait_pressure(rho_i, rho0, tait_b, gamma) / (rho_i * rho_i)
+        sound[i] = tait_sound_speed(rho_i, rho0, c0, gamma)
+
+
+def hydrostatic_density(depth, rho0: float, tait_b: float, gamma: float, gravity: float):
+    """Density whose Tait pressure equals rho0 g depth (depth below the free surface, >= 0)."""
+    depth = np.maximum(np.asarray(depth, dtype=np.float64), 0.0)
+    return rho0 * (1.0 + rho0 * gravity * depth / tait_b) ** (1.0 / gamma)

@@ -1,0 +1,132 @@
+"""Three-stage predictor-corrector time integration (seed Eqs. 8-10) and the time step.
+
+With F = Dv/Dt and D = Drho/Dt:
+
+predictor (Eq. 8)   v^p = v^n + dt/2 F^n,   rho^p = rho^n + dt/2 D^n,   r^p = r^n + dt/2 v^n
+corrector (Eq. 9)   v^{n+1/2} = v^n + dt/2 F^p,  rho^{n+1/2} = rho^n + dt/2 D^p,
+                    r^{n+1/2} = r^n + dt/2 v^p
+final (Eq. 10)      phi^{n+1} = 2 phi^{n+1/2} - phi^n   for v, rho and r
+
+F^p and D^p are evaluated at the predicted state. Walls keep position and zero velocity and
+integrate only density; buffer particles move with their own prescribed velocity and keep
+their density.
+
+Variable time step (Monaghan & Kos 1999, as in SPHysics/DualSPHysics):
+    dt = C min( min_i sqrt(h / |F_i|),  min_i h / (c_i + max_j |mu_ij|) )
+over fluid particles, C the Courant number.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit, prange
+
+from .state import BUFFER, FLUID, GONE, WALL
+
+
+@njit(parallel=True, cache=True)
+def save_state(n, x, y, z, vx, vy, vz, rho, x_n, y_n, z_n, vx_n, vy_n, vz_n, rho_n):
+    """Copy the state at t^n, which every stage of the step starts from."""
+    for i in prange(n):
+        x_n[i] = x[i]
+        y_n[i] = y[i]
+        z_n[i] = z[i]
+        vx_n[i] = vx[i]
+        vy_n[i] = vy[i]
+        vz_n[i] = vz[i]
+        rho_n[i] = rho[i]
+
+
+@njit(cache=True)
+def time_step(n, kind, ax, ay, az, sound, visc_rate, h, courant):
+    """Courant-limited dt from the force and the sound-speed/viscous criteria."""
+    dt_force = math.inf
+    dt_sound = math.inf
+    for i in range(n):
+        if kind[i] != FLUID:
+            continue
+        a2 = ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]
+        if a2 > 0.0:
+            dt_force = min(dt_force, math.sqrt(h / math.sqrt(a2)))
+        dt_sound = min(dt_sound, h / (sound[i] + visc_rate[i]))
+    return courant * min(dt_force, dt_sound)
+
+
+@njit(parallel=True, cache=True)
+def predictor(n, kind, half_dt, x, y, z, vx, vy, vz, rho, x_n, y_n, z_n, vx_n, vy_n, vz_n, rho_n,
+              ax, ay, az, drho, rho_floor):
+    """Seed Eq. 8; walls keep density >= rho_floor (0 disables the floor)."""
+    for i in prange(n):
+        k = kind[i]
+        if k == FLUID:
+            vx[i] = vx_n[i] + half_dt * ax[i]
+            vy[i] = vy_n[i] + half_dt * ay[i]
+            vz[i] = vz_n[i] + half_dt * az[i]
+            rho[i] = rho_n[i] + half_dt * drho[i]
+            x[i] = x_n[i] + half_dt * vx_n[i]
+            y[i] = y_n[i] + half_dt * vy_n[i]
+            z[i] = z_n[i] + half_dt * vz_n[i]
+        elif k == WALL:
+            rho[i] = max(rho_n[i] + half_dt * drho[i], rho_floor)
+        elif k == BUFFER:
+            x[i] = x_n[i] + half_dt * vx_n[i]
+            y[i] = y_n[i] + half_dt * vy_n[i]
+            z[i] = z_n[i] + half_dt * vz_n[i]
+
+
+@njit(parallel=True, cache=True)
+def corrector_and_final(n, kind, half_dt, x, y, z, vx, vy, vz, rho, x_n, y_n, z_n, vx_n, vy_n, vz_n,
+                        rho_n, ax, ay, az, drho, rho_floor):
+    """Seed Eqs. 9 and 10; on entry v holds v^p, and the rates are those at the predicted state."""
+    for i in prange(n):
+        k = kind[i]
+        if k == FLUID:
+            vx_half = vx_n[i] + half_dt * ax[i]
+            vy_half = vy_n[i] + half_dt * ay[i]
+            vz_half = vz_n[i] + half_dt * az[i]
+            rho_half = rho_n[i] + half_dt * drho[i]
+            x_half = x_n[i] + half_dt * vx[i]
+            y_half = y_n[i] + half_dt * vy[i]
+            z_half = z_n[i] + half_dt * vz[i]
+            vx[i] = 2.0 * vx_half - vx_n[i]
+            vy[i] = 2.0 * vy_half - vy_n[i]
+            vz[i] = 2.0 * vz_half - vz_n[i]
+            rho[i] = 2.0 * rho_half - rho_n[i]
+            x[i] = 2.0 * x_half - x_n[i]
+            y[i] = 2.0 * y_half - y_n[i]
+            z[i] = 2.0 * z_half - z_n[i]
+        elif k == WALL:
+            rho_half = rho_n[i] + half_dt * drho[i]
+            rho[i] = max(2.0 * rho_half - rho_n[i], rho_floor)
+        elif k == BUFFER:
+            x[i] = x_n[i] + 2.0 * half_dt * vx_n[i]
+            y[i] = y_n[i] + 2.0 * half_dt * vy_n[i]
+            z[i] = z_n[i] + 2.0 * half_dt * vz_n[i]
+
+
+@njit(cache=True)
+def remove_lost_fluid(n, kind, x, y, z, vx, vy, vz, lo_x, lo_y, lo_z, hi_x, hi_y, hi_z, rho, rho_min, rho_max):
+    """Mark fluid outside the box or with density outside [rho_min, rho_max] as GONE.
+
+    Written so that NaN fails every test and is removed too (no fastmath here).
+    Returns (left_domain, bad_density) counts for this call.
+    """
+    left = 0
+    bad = 0
+    for i in range(n):
+        if kind[i] != FLUID:
+            continue
+        inside = (lo_x <= x[i] <= hi_x) and (lo_y <= y[i] <= hi_y) and (lo_z <= z[i] <= hi_z)
+        sane = rho_min <= rho[i] <= rho_max
+        if inside and sane and vx[i] == vx[i] and vy[i] == vy[i] and vz[i] == vz[i]:
+            continue
+        kind[i] = GONE
+        vx[i] = 0.0
+        vy[i] = 0.0
+        vz[i] = 0.0
+        if inside:
+            bad += 1
+        else:
+            left += 1
+    return left, bad

@@ -1,0 +1,58 @@
+"""Cubic-spline smoothing kernel, seed Eq. 4 (Monaghan & Lattanzio 1985).
+
+With q = r/h and support 2h:
+
+    W(q, h) = sigma * (1 - 3/2 q^2 + 3/4 q^3)   0 <= q <= 1
+    W(q, h) = sigma / 4 * (2 - q)^3              1 <= q <= 2
+    W(q, h) = 0                                  q >= 2
+
+sigma = 1/(pi h^3) in 3D (seed Eq. 4) and 10/(7 pi h^2) in 2D.
+
+The pair loops need grad_i W_ij = (dW/dr) (r_i - r_j) / r, so :func:`grad_factor` returns
+(dW/dr) / r, which multiplies the separation vector directly and avoids a division per pair.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+
+def kernel_sigma(h: float, dims: int) -> float:
+    """Normalisation sigma of the cubic spline for smoothing length h in 2 or 3 dimensions."""
+    if dims == 3:
+        return 1.0 / (math.pi * h**3)
+    if dims == 2:
+        return 10.0 / (7.0 * math.pi * h**2)
+    raise ValueError(f"dims = {dims!r} is out of range: allowed 2 or 3")
+
+
+@njit(cache=True, inline="always")
+def kernel_value(r, inv_h, sigma):
+    """W(r, h) of seed Eq. 4."""
+    q = r * inv_h
+    if q < 1.0:
+        return sigma * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
+    if q < 2.0:
+        t = 2.0 - q
+        return 0.25 * sigma * t * t * t
+    return 0.0
+
+
+@njit(cache=True, inline="always")
+def grad_factor(r, inv_h, sigma):
+    """(dW/dr) / r, so that grad_i W_ij = grad_factor * (r_i - r_j). Zero outside the support.
+
+    dW/dq = sigma (-3 q + 9/4 q^2) for q < 1 and -3/4 sigma (2 - q)^2 for 1 <= q < 2;
+    dW/dr = dW/dq / h.
+    """
+    q = r * inv_h
+    if q < 1.0:
+        dwdq = sigma * (-3.0 * q + 2.25 * q * q)
+    elif q < 2.0:
+        t = 2.0 - q
+        dwdq = -0.75 * sigma * t * t
+    else:
+        return 0.0
+    return dwdq * inv_h / r

@@ -1,0 +1,149 @@
+"""The thin orchestrator: one time step is sort -> rates -> predictor -> rates -> corrector.
+
+It owns the particle state, the cell grid and the counters, and calls the numba kernels of
+the sibling modules in order. It knows nothing of scenes, probes or files.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from typing import Callable
+
+import numpy as np
+
+from ..config import FluidConfig, NumericsConfig
+from .eos import pressure_terms
+from .equations import continuity_momentum, shepard_density
+from .integrator import corrector_and_final, predictor, remove_lost_fluid, save_state, time_step
+from .kernels import kernel_sigma
+from .neighbours import CellGrid, sort_by_cell
+from .state import FLUID, ParticleState
+
+
+class NumericalFailure(RuntimeError):
+    """The integration cannot go on (time step collapsed, no fluid left, ...)."""
+
+
+class Simulation:
+    """Weakly compressible SPH with dynamic boundary particles (seed section 1).
+
+    ``lo``/``hi`` bound the domain: fluid that leaves it is taken out of the computation and
+    counted in ``lost_left_domain``; fluid whose density leaves [rho_min, rho_max] is counted
+    in ``lost_bad_density``. ``post_step`` callables (open boundaries) run after each step.
+    """
+
+    def __init__(self, state: ParticleState, lo, hi, dims: int, fluid: FluidConfig, numerics: NumericsConfig):
+        if dims not in (2, 3):
+            raise ValueError(f"dims = {dims!r} is out of range: allowed 2 or 3")
+        self.state = state
+        self.dims = dims
+        self.fluid = fluid
+        self.numerics = numerics
+        self.h = numerics.h
+        self.sigma = kernel_sigma(self.h, dims)
+        self.grid = CellGrid(lo, hi, 2.0 * self.h, dims)
+        self.rho_floor = fluid.rho0 if numerics.wall_density_floor else 0.0
+        self.rho_min = numerics.rho_min_ratio * fluid.rho0
+        self.rho_max = numerics.rho_max_ratio * fluid.rho0
+        self.time = 0.0
+        self.steps = 0
+        self.last_dt = math.nan
+        self.pair_interactions = 0
+        self.lost_left_domain = 0
+        self.lost_bad_density = 0
+        self.wall_seconds = 0.0
+        self.post_step: list[Callable[["Simulation", float], None]] = []
+        # A first sort so that n_active and the cell table are valid before the first step.
+        sort_by_cell(self.state, self.grid)
+
+    # ------------------------------------------------------------------ one step
+
+    def _rates(self) -> None:
+        s, g, f, n = self.state, self.grid, self.fluid, self.numerics
+        pressure_terms(s.n_active, s.rho, f.rho0, f.tait_b, f.gamma, f.sound_speed, s.p_over_rho2, s.sound)
+        self.pair_interactions += continuity_momentum(
+            s.n_active, s.x, s.y, s.z, s.vx, s.vy, s.vz, s.rho, s.mass, s.kind, s.p_over_rho2, s.sound,
+            s.cell, g.cell_start, g.ncx, g.ncy, g.ncz, self.h, self.sigma, n.alpha, f.gravity,
+            s.ax, s.ay, s.az, s.drho, s.visc_rate,
+        )
+
+    def _args_state(self):
+        s = self.state
+        return (s.x, s.y, s.z, s.vx, s.vy, s.vz, s.rho, s.x_n, s.y_n, s.z_n, s.vx_n, s.vy_n, s.vz_n, s.rho_n)
+
+    def step(self) -> float:
+        """Advance one time step; returns dt [s]."""
+        t0 = _time.perf_counter()
+        s, g = self.state, self.grid
+        sort_by_cell(s, g)
+        n = s.n_active
+        if n == 0 or s.count(FLUID) == 0 and not self.post_step:
+            raise NumericalFailure("no fluid particles left in the domain")
+        save_state(n, *self._args_state())
+        self._rates()
+        dt = time_step(n, s.kind, s.ax, s.ay, s.az, s.sound, s.visc_rate, self.h, self.numerics.courant)
+        if not (dt > 0.0 and math.isfinite(dt)):
+            if dt == math.inf:  # no fluid forces at all (e.g. only walls and buffer so far)
+                dt = self.numerics.courant * self.h / self.fluid.sound_speed
+            else:
+                raise NumericalFailure(f"time step is {dt!r} at t = {self.time:.6g} s (step {self.steps})")
+        half = 0.5 * dt
+        predictor(n, s.kind, half, *self._args_state(), s.ax, s.ay, s.az, s.drho, self.rho_floor)
+        self._rates()
+        corrector_and_final(n, s.kind, half, *self._args_state(), s.ax, s.ay, s.az, s.drho, self.rho_floor)
+        lo, hi = g.lo, g.hi
+        left, bad = remove_lost_fluid(n, s.kind, s.x, s.y, s.z, s.vx, s.vy, s.vz, lo[0], lo[1], lo[2],
+                                      hi[0], hi[1], hi[2], s.rho, self.rho_min, self.rho_max)
+        self.lost_left_domain += left
+        self.lost_bad_density += bad
+        self.steps += 1
+        every = self.numerics.shepard_every
+        if every and self.steps % every == 0:
+            self.apply_shepard_filter()
+        self.time += dt
+        self.last_dt = dt
+        for hook in self.post_step:
+            hook(self, dt)
+        self.wall_seconds += _time.perf_counter() - t0
+        return dt
+
+    def apply_shepard_filter(self) -> None:
+        """Replace fluid densities by their Shepard-filtered values (seed Eqs. 6-7)."""
+        s, g = self.state, self.grid
+        shepard_density(s.n_active, s.x, s.y, s.z, s.rho, s.mass, s.kind, s.cell, g.cell_start,
+                        g.ncx, g.ncy, g.ncz, self.h, self.sigma, s.scratch)
+        s.rho[: s.n_active] = s.scratch[: s.n_active]
+
+    # ------------------------------------------------------------------ driving
+
+    def run(self, t_end: float, sample: Callable[["Simulation"], None] | None = None,
+            sample_interval: float | None = None, max_steps: int = 0,
+            stop: Callable[["Simulation"], bool] | None = None) -> None:
+        """Step until ``t_end`` (or ``max_steps``, or ``stop(sim)`` returns True).
+
+        ``sample(sim)`` is called at t = 0 and then each time the simulated time passes a
+        multiple of ``sample_interval``.
+        """
+        next_sample = self.time
+        while self.time < t_end and not (max_steps and self.steps >= max_steps):
+            if sample is not None and self.time >= next_sample:
+                sample(self)
+                next_sample += sample_interval if sample_interval else math.inf
+            self.step()
+            if stop is not None and stop(self):
+                break
+        if sample is not None and self.time >= next_sample:
+            sample(self)
+
+    # ------------------------------------------------------------------ figures
+
+    def nbytes(self) -> int:
+        """Memory held by the particle arrays and the cell table."""
+        return self.state.nbytes() + self.grid.nbytes()
+
+    def fluid_arrays(self) -> dict[str, np.ndarray]:
+        """Copies of the active fluid particles' positions, velocities and densities."""
+        s = self.state
+        m = s.kind[: s.n_active] == FLUID
+        return {k: getattr(s, k)[: s.n_active][m].copy() for k in ("x", "y", "z", "vx", "vy", "vz", "rho", "mass", "pid")}
