@@ -25,6 +25,15 @@ def tait_sound_speed(rho, rho0, c0, gamma):
 @njit(parallel=True, cache=True)
 def pressure_terms(n, rho, rho0, tait_b, gamma, c0, p_over_rho2, sound):
     """Fill P_i/rho_i^2 and c_i for the first n particles."""
+    if gamma == 7.0:
+        # The seed's gamma: integer powers by multiplication, several times faster than pow.
+        for i in prange(n):
+            rho_i = rho[i]
+            ratio = rho_i / rho0
+            ratio3 = ratio * ratio * ratio
+            p_over_rho2[i] = tait_b * (ratio3 * ratio3 * ratio - 1.0) / (rho_i * rho_i)
+            sound[i] = c0 * ratio3
+        return
     for i in prange(n):
         rho_i = rho[i]
         p_over_rho2[i] = tait_pressure(rho_i, rho0, tait_b, gamma) / (rho_i * rho_i)

@@ -10,8 +10,10 @@ artificial viscosity (Eq. 3, Monaghan 1992)
                            c_ij = (c_i + c_j)/2, rho_ij = (rho_i + rho_j)/2,
 
 with v_ij = v_i - v_j and r_ij = r_i - r_j. Wall particles (dynamic boundary particles)
-take the continuity sum only; buffer particles take no sum (nothing acts on them) but act as
-sources on everyone else. Each i is written by one thread only, so the loop is race-free.
+take the continuity sum only (:func:`wall_continuity`); buffer particles take no sum (nothing
+acts on them) but act as sources on everyone else. Each i is written by one thread only, so
+the loops are race-free. The cell sort (see neighbours) orders particles as fluid, buffer,
+walls, gone, so each function runs over one contiguous block.
 
 Shepard filter (seed Eqs. 6-7): rho_i = sum_j m_j W_ij / sum_j (m_j/rho_j) W_ij, self included.
 """
@@ -23,43 +25,48 @@ import math
 from numba import njit, prange
 
 from .kernels import grad_factor, kernel_value
-from .state import BUFFER, FLUID, WALL
+from .state import FLUID
 
 #: eta^2 = 0.01 h^2 keeps mu_ij finite when two particles nearly coincide (seed Eq. 3).
 ETA2_COEF = 0.01
 
 
 @njit(cache=True, inline="always")
-def _cell_coords(c, ncx, ncy):
+def _search_box(key, ncx, ncy, ncz, reach):
+    """First and last cell index along x, y and z of the block around a particle's cell."""
+    c = key % (ncx * ncy * ncz)  # walls carry an offset of ncells in their key, see neighbours
     t = c // ncx
-    return c - t * ncx, t % ncy, t // ncy
+    cx, cy, cz = c - t * ncx, t % ncy, t // ncy
+    return (max(cx - reach, 0), min(cx + reach, ncx - 1), max(cy - reach, 0), min(cy + reach, ncy - 1),
+            max(cz - reach, 0), min(cz + reach, ncz - 1))
 
 
 @njit(parallel=True, fastmath=True, cache=True)
-def continuity_momentum(
-    n_active, x, y, z, vx, vy, vz, rho, mass, kind, p_over_rho2, sound,
-    cell, cell_start, ncx, ncy, ncz, h, sigma, alpha, gravity,
+def fluid_rates(
+    first, last, x, y, z, vx, vy, vz, rho, mass, kind, p_over_rho2, sound,
+    cell, cell_start, ncx, ncy, ncz, reach, h, sigma, alpha, gravity,
     ax, ay, az, drho, visc_rate,
 ):
-    """Rates D rho/Dt and D v/Dt of seed Eq. 2 for particles 0..n_active-1.
+    """Continuity, momentum and artificial viscosity (seed Eqs. 2-3) for fluid i in first..last-1.
 
-    Returns the number of i-j evaluations within the support (the pair-interaction count).
+    Sources are moving particles (fluid, buffer) and walls. Buffer particles in the range get
+    zero rates: their motion is prescribed. Returns the number of i-j evaluations within the
+    support.
     """
     inv_h = 1.0 / h
     support2 = 4.0 * h * h
     eta2 = ETA2_COEF * h * h
     tiny2 = 1e-12 * h * h
+    ncells = ncx * ncy * ncz
     n_pairs = 0
-    for i in prange(n_active):
-        kind_i = kind[i]
-        if kind_i == BUFFER:
+    for i in prange(first, last):
+        if kind[i] != FLUID:
             ax[i] = 0.0
             ay[i] = 0.0
             az[i] = 0.0
             drho[i] = 0.0
             visc_rate[i] = 0.0
             continue
-        is_fluid = kind_i == FLUID
         x_i, y_i, z_i = x[i], y[i], z[i]
         vx_i, vy_i, vz_i = vx[i], vy[i], vz[i]
         rho_i, p_i, c_i = rho[i], p_over_rho2[i], sound[i]
@@ -69,58 +76,82 @@ def continuity_momentum(
         drho_i = 0.0
         visc_i = 0.0
         count_i = 0
-        cx, cy, cz = _cell_coords(cell[i], ncx, ncy)
-        x_first = max(cx - 1, 0)
-        x_last = min(cx + 1, ncx - 1)
-        for zc in range(max(cz - 1, 0), min(cz + 2, ncz)):
-            for yc in range(max(cy - 1, 0), min(cy + 2, ncy)):
-                row = (zc * ncy + yc) * ncx
-                for j in range(cell_start[row + x_first], cell_start[row + x_last + 1]):
-                    dx = x_i - x[j]
-                    dy = y_i - y[j]
-                    dz = z_i - z[j]
-                    r2 = dx * dx + dy * dy + dz * dz
-                    if r2 >= support2 or r2 < tiny2:
-                        continue
-                    kind_j = kind[j]
-                    if not is_fluid and kind_j == WALL:
-                        continue  # wall-wall: both at rest, no contribution
-                    count_i += 1
-                    r = math.sqrt(r2)
-                    f = grad_factor(r, inv_h, sigma)
-                    dvx = vx_i - vx[j]
-                    dvy = vy_i - vy[j]
-                    dvz = vz_i - vz[j]
-                    v_dot_r = dvx * dx + dvy * dy + dvz * dz
-                    m_j = mass[j]
-                    drho_i += m_j * v_dot_r * f
-                    if is_fluid:
+        x_first, x_last, y_first, y_last, z_first, z_last = _search_box(cell[i], ncx, ncy, ncz, reach)
+        for offset in (0, ncells):  # moving ranges, then wall ranges
+            for zc in range(z_first, z_last + 1):
+                for yc in range(y_first, y_last + 1):
+                    row = offset + (zc * ncy + yc) * ncx
+                    for j in range(cell_start[row + x_first], cell_start[row + x_last + 1]):
+                        dx = x_i - x[j]
+                        dy = y_i - y[j]
+                        dz = z_i - z[j]
+                        r2 = dx * dx + dy * dy + dz * dz
+                        if r2 >= support2 or r2 < tiny2:
+                            continue
+                        count_i += 1
+                        f = grad_factor(math.sqrt(r2), inv_h, sigma)
+                        dvx = vx_i - vx[j]
+                        dvy = vy_i - vy[j]
+                        dvz = vz_i - vz[j]
+                        v_dot_r = dvx * dx + dvy * dy + dvz * dz
+                        m_j = mass[j]
+                        drho_i += m_j * v_dot_r * f
                         mu = h * v_dot_r / (r2 + eta2)
+                        visc_i = max(visc_i, abs(mu))
                         pressure_viscous = p_i + p_over_rho2[j]
                         if v_dot_r < 0.0:
-                            pressure_viscous -= alpha * 0.5 * (c_i + sound[j]) * mu / (0.5 * (rho_i + rho[j]))
-                        visc_i = max(visc_i, abs(mu))
+                            pressure_viscous -= alpha * (c_i + sound[j]) * mu / (rho_i + rho[j])
                         s = -m_j * pressure_viscous * f
                         ax_i += s * dx
                         ay_i += s * dy
                         az_i += s * dz
+        ax[i] = ax_i
+        ay[i] = ay_i
+        az[i] = az_i - gravity
         drho[i] = drho_i
-        if is_fluid:
-            ax[i] = ax_i
-            ay[i] = ay_i
-            az[i] = az_i - gravity
-        else:
-            ax[i] = 0.0
-            ay[i] = 0.0
-            az[i] = 0.0
         visc_rate[i] = visc_i
         n_pairs += count_i
     return n_pairs
 
 
 @njit(parallel=True, fastmath=True, cache=True)
+def wall_continuity(
+    first, last, x, y, z, vx, vy, vz, mass, cell, cell_start, ncx, ncy, ncz, reach, h, sigma, drho,
+):
+    """Continuity (seed Eq. 2a) for dynamic boundary particles first..last-1.
+
+    Walls are at rest, so only moving sources (fluid, buffer) contribute. Returns the number of
+    i-j evaluations within the support.
+    """
+    inv_h = 1.0 / h
+    support2 = 4.0 * h * h
+    n_pairs = 0
+    for i in prange(first, last):
+        x_i, y_i, z_i = x[i], y[i], z[i]
+        drho_i = 0.0
+        count_i = 0
+        x_first, x_last, y_first, y_last, z_first, z_last = _search_box(cell[i], ncx, ncy, ncz, reach)
+        for zc in range(z_first, z_last + 1):
+            for yc in range(y_first, y_last + 1):
+                row = (zc * ncy + yc) * ncx
+                for j in range(cell_start[row + x_first], cell_start[row + x_last + 1]):
+                    dx = x_i - x[j]
+                    dy = y_i - y[j]
+                    dz = z_i - z[j]
+                    r2 = dx * dx + dy * dy + dz * dz
+                    if r2 >= support2:
+                        continue
+                    count_i += 1
+                    f = grad_factor(math.sqrt(r2), inv_h, sigma)
+                    drho_i -= mass[j] * (vx[j] * dx + vy[j] * dy + vz[j] * dz) * f
+        drho[i] = drho_i
+        n_pairs += count_i
+    return n_pairs
+
+
+@njit(parallel=True, fastmath=True, cache=True)
 def shepard_density(
-    n_active, x, y, z, rho, mass, kind, cell, cell_start, ncx, ncy, ncz, h, sigma, rho_new
+    n_active, x, y, z, rho, mass, kind, cell, cell_start, ncx, ncy, ncz, reach, h, sigma, rho_new
 ):
     """Shepard-filtered density (seed Eqs. 6-7) of fluid particles into rho_new.
 
@@ -138,14 +169,12 @@ def shepard_density(
         x_i, y_i, z_i = x[i], y[i], z[i]
         numerator = mass[i] * w_self
         denominator = mass[i] / rho[i] * w_self
-        cx, cy, cz = _cell_coords(cell[i], ncx, ncy)
-        x_first = max(cx - 1, 0)
-        x_last = min(cx + 1, ncx - 1)
-        for zc in range(max(cz - 1, 0), min(cz + 2, ncz)):
-            for yc in range(max(cy - 1, 0), min(cy + 2, ncy)):
-                row = (zc * ncy + yc) * ncx
+        x_first, x_last, y_first, y_last, z_first, z_last = _search_box(cell[i], ncx, ncy, ncz, reach)
+        for zc in range(z_first, z_last + 1):
+            for yc in range(y_first, y_last + 1):
+                row = (zc * ncy + yc) * ncx  # moving ranges only: walls are not sources here
                 for j in range(cell_start[row + x_first], cell_start[row + x_last + 1]):
-                    if j == i or kind[j] == WALL:
+                    if j == i:
                         continue
                     dx = x_i - x[j]
                     dy = y_i - y[j]

@@ -49,10 +49,9 @@ def grad_factor(r, inv_h, sigma):
     """
     q = r * inv_h
     if q < 1.0:
-        dwdq = sigma * (-3.0 * q + 2.25 * q * q)
-    elif q < 2.0:
+        # dW/dq / (h r) with r = q h: the q cancels, which saves a division
+        return sigma * inv_h * inv_h * (-3.0 + 2.25 * q)
+    if q < 2.0:
         t = 2.0 - q
-        dwdq = -0.75 * sigma * t * t
-    else:
-        return 0.0
-    return dwdq * inv_h / r
+        return -0.75 * sigma * t * t * inv_h / r
+    return 0.0

@@ -14,10 +14,10 @@ import numpy as np
 
 from ..config import FluidConfig, NumericsConfig
 from .eos import pressure_terms
-from .equations import continuity_momentum, shepard_density
+from .equations import fluid_rates, shepard_density, wall_continuity
 from .integrator import corrector_and_final, predictor, remove_lost_fluid, save_state, time_step
 from .kernels import kernel_sigma
-from .neighbours import CellGrid, sort_by_cell
+from .neighbours import CELLS_PER_SUPPORT, CellGrid, sort_by_cell
 from .state import FLUID, ParticleState
 
 
@@ -42,7 +42,7 @@ class Simulation:
         self.numerics = numerics
         self.h = numerics.h
         self.sigma = kernel_sigma(self.h, dims)
-        self.grid = CellGrid(lo, hi, 2.0 * self.h, dims)
+        self.grid = CellGrid(lo, hi, 2.0 * self.h, dims, CELLS_PER_SUPPORT)
         self.rho_floor = fluid.rho0 if numerics.wall_density_floor else 0.0
         self.rho_min = numerics.rho_min_ratio * fluid.rho0
         self.rho_max = numerics.rho_max_ratio * fluid.rho0
@@ -62,10 +62,15 @@ class Simulation:
     def _rates(self) -> None:
         s, g, f, n = self.state, self.grid, self.fluid, self.numerics
         pressure_terms(s.n_active, s.rho, f.rho0, f.tait_b, f.gamma, f.sound_speed, s.p_over_rho2, s.sound)
-        self.pair_interactions += continuity_momentum(
-            s.n_active, s.x, s.y, s.z, s.vx, s.vy, s.vz, s.rho, s.mass, s.kind, s.p_over_rho2, s.sound,
-            s.cell, g.cell_start, g.ncx, g.ncy, g.ncz, self.h, self.sigma, n.alpha, f.gravity,
+        n_moving = int(g.cell_start[g.ncells])
+        self.pair_interactions += fluid_rates(
+            0, n_moving, s.x, s.y, s.z, s.vx, s.vy, s.vz, s.rho, s.mass, s.kind, s.p_over_rho2, s.sound,
+            s.cell, g.cell_start, g.ncx, g.ncy, g.ncz, g.reach, self.h, self.sigma, n.alpha, f.gravity,
             s.ax, s.ay, s.az, s.drho, s.visc_rate,
+        )
+        self.pair_interactions += wall_continuity(
+            n_moving, s.n_active, s.x, s.y, s.z, s.vx, s.vy, s.vz, s.mass,
+            s.cell, g.cell_start, g.ncx, g.ncy, g.ncz, g.reach, self.h, self.sigma, s.drho,
         )
 
     def _args_state(self):
@@ -112,7 +117,7 @@ class Simulation:
         """Replace fluid densities by their Shepard-filtered values (seed Eqs. 6-7)."""
         s, g = self.state, self.grid
         shepard_density(s.n_active, s.x, s.y, s.z, s.rho, s.mass, s.kind, s.cell, g.cell_start,
-                        g.ncx, g.ncy, g.ncz, self.h, self.sigma, s.scratch)
+                        g.ncx, g.ncy, g.ncz, g.reach, self.h, self.sigma, s.scratch)
         s.rho[: s.n_active] = s.scratch[: s.n_active]
 
     # ------------------------------------------------------------------ driving
