@@ -114,7 +114,7 @@ def _check(name: str, value, ok: bool, allowed: str) -> None:
 
 def _finite(name: str, value) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigError(f"{name} = {value!r} is not a finite number")
+        raise ConfigError(f"{name} = {value!r} is out of range: allowed a finite number")
 
 
 def validate(config: RunConfig) -> RunConfig:
@@ -126,8 +126,11 @@ def validate(config: RunConfig) -> RunConfig:
     for group, obj in (("fluid", f), ("numerics", n), ("time", t)):
         for fld in fields(obj):
             value = getattr(obj, fld.name)
-            if fld.type in ("float", "int"):
-                _finite(f"{group}.{fld.name}", value)
+            name = f"{group}.{fld.name}"
+            if fld.type == "float":
+                _finite(name, value)
+            elif fld.type == "bool" and not isinstance(value, bool):
+                raise ConfigError(f"{name} = {value!r} has the wrong type: allowed true or false")
     _check("fluid.rho0", f.rho0, f.rho0 > 0, "> 0 kg/m^3")
     _check("fluid.gamma", f.gamma, f.gamma > 1, "> 1")
     _check("fluid.sound_speed", f.sound_speed, f.sound_speed > 0, "> 0 m/s")
@@ -146,7 +149,8 @@ def validate(config: RunConfig) -> RunConfig:
     _check("numerics.rho_max_ratio", n.rho_max_ratio, 1 < n.rho_max_ratio < 10, "(1, 10)")
     _check("time.t_end", t.t_end, t.t_end > 0, "> 0 s")
     _check("time.output_interval", t.output_interval, 0 < t.output_interval <= t.t_end, f"(0, t_end = {t.t_end}] s")
-    _check("time.max_steps", t.max_steps, isinstance(t.max_steps, int) and t.max_steps >= 0, "an integer >= 0")
+    _check("time.max_steps", t.max_steps,
+           isinstance(t.max_steps, int) and not isinstance(t.max_steps, bool) and t.max_steps >= 0, "an integer >= 0")
 
     scene = config.scene
     scene.validate(config)
@@ -163,8 +167,16 @@ def validate(config: RunConfig) -> RunConfig:
 # --------------------------------------------------------------------------- identity
 
 
-def _normalise(value):
-    """Make a value JSON-canonical: floats to 12 significant digits, tuples to lists."""
+def _normalise(value, declared: str | None = None):
+    """Make a value JSON-canonical: floats to 12 significant digits, tuples to lists.
+
+    ``declared`` is the dataclass field's type: a whole number in a float field becomes a
+    float and an integral float in an int field an int, so 1000 and 1000.0 hash alike.
+    """
+    if declared == "float" and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if declared == "int" and isinstance(value, float) and value.is_integer():
+        value = int(value)
     if isinstance(value, bool) or value is None or isinstance(value, str):
         return value
     if isinstance(value, int):
@@ -172,13 +184,13 @@ def _normalise(value):
     if isinstance(value, float):
         if not math.isfinite(value):
             return repr(value)
-        return float(f"{value:.12g}")
+        return float(f"{value:.12g}") + 0.0  # + 0.0 turns -0.0 into 0.0
     if isinstance(value, Mapping):
         return {str(k): _normalise(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_normalise(v) for v in value]
     if is_dataclass(value):
-        return {fld.name: _normalise(getattr(value, fld.name)) for fld in fields(value)}
+        return {fld.name: _normalise(getattr(value, fld.name), fld.type) for fld in fields(value)}
     raise TypeError(f"cannot put {type(value).__name__} into a canonical configuration")
 
 

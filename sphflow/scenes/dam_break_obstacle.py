@@ -14,7 +14,8 @@ from typing import ClassVar
 import numpy as np
 
 from ..config import RunConfig
-from .base import SceneSetup, build_state, check_positive, inside_box, lattice, open_tank_walls, wall_layers
+from ..config import ConfigError
+from .base import SceneSetup, build_state, check_positive, check_resolved, inside_box, lattice, open_tank_walls, wall_layers
 
 
 @dataclass(frozen=True)
@@ -27,9 +28,20 @@ class DamBreakObstacle:
     obstacle_size: tuple = (0.12, 0.12, 0.45)
 
     def validate(self, config: RunConfig) -> None:
-        for key in ("tank", "water", "obstacle_size"):
-            for k, v in enumerate(getattr(self, key)):
-                check_positive(f"scene.{key}[{k}]", v)
+        if self.dims != 3:
+            raise ConfigError(f"scene.dims = {self.dims!r} is out of range for scene {self.name!r}: allowed 3")
+        dp = config.numerics.dp
+        for key, length in (("tank", 3), ("water", 3), ("obstacle_size", 3), ("obstacle_corner", 2)):
+            value = getattr(self, key)
+            if not isinstance(value, (tuple, list)) or len(value) != length:
+                raise ConfigError(f"scene.{key} = {value!r} is out of range: allowed {length} lengths in m")
+            for k, v in enumerate(value):
+                if key == "obstacle_corner":
+                    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                        raise ConfigError(f"scene.{key}[{k}] = {v!r} is out of range: allowed a finite number (m)")
+                else:
+                    check_positive(f"scene.{key}[{k}]", v)
+                    check_resolved(f"scene.{key}[{k}]", v, dp, cells=2)
 
     def max_flow_speed(self, config: RunConfig) -> float:
         return math.sqrt(2.0 * config.fluid.gravity * self.water[2])

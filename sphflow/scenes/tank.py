@@ -35,10 +35,10 @@ class HydrostaticTank:
         for key in ("width", "water_depth") + (("breadth",) if self.dims == 3 else ()):
             check_positive(f"scene.{key}", getattr(self, key))
             check_resolved(f"scene.{key}", getattr(self, key), dp)
-        if self.freeboard < 0:
+        if not (isinstance(self.freeboard, (int, float)) and 0 <= self.freeboard < math.inf):
             from ..config import ConfigError
 
-            raise ConfigError(f"scene.freeboard = {self.freeboard!r} is out of range: allowed >= 0 m")
+            raise ConfigError(f"scene.freeboard = {self.freeboard!r} is out of range: allowed finite and >= 0 m")
 
     def max_flow_speed(self, config: RunConfig) -> float:
         """Long-wave celerity sqrt(g H): the fastest motion a settling column can have."""

@@ -1,0 +1,15 @@
+"""The Python entry points: validate a configuration, build its scene, get a Simulation."""
+
+from __future__ import annotations
+
+from .config import RunConfig, validate
+from .scenes.base import SceneSetup
+from .sph.simulation import Simulation
+
+
+def build_simulation(config: RunConfig) -> tuple[Simulation, SceneSetup]:
+    """Validate ``config`` (raising ConfigError before any compute), build the scene, wrap it."""
+    validate(config)
+    setup = config.scene.build(config)
+    sim = Simulation(setup.state, setup.domain_lo, setup.domain_hi, setup.dims, config.fluid, config.numerics)
+    return sim, setup

@@ -1,0 +1,1 @@
+"""Diagnostics: read the particle state, never change it."""
