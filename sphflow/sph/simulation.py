@@ -81,6 +81,7 @@ class Simulation:
         """Advance one time step; returns dt [s]."""
         t0 = _time.perf_counter()
         s, g = self.state, self.grid
+        self._remove_lost_fluid()  # before anything reads a state changed from outside
         sort_by_cell(s, g)
         n = s.n_active
         if n == 0 or s.count(FLUID) == 0 and not self.post_step:
@@ -97,11 +98,7 @@ class Simulation:
         predictor(n, s.kind, half, *self._args_state(), s.ax, s.ay, s.az, s.drho, self.rho_floor)
         self._rates()
         corrector_and_final(n, s.kind, half, *self._args_state(), s.ax, s.ay, s.az, s.drho, self.rho_floor)
-        lo, hi = g.lo, g.hi
-        left, bad = remove_lost_fluid(n, s.kind, s.x, s.y, s.z, s.vx, s.vy, s.vz, lo[0], lo[1], lo[2],
-                                      hi[0], hi[1], hi[2], s.rho, self.rho_min, self.rho_max)
-        self.lost_left_domain += left
-        self.lost_bad_density += bad
+        self._remove_lost_fluid()  # before the Shepard filter or the next step can spread a bad value
         self.steps += 1
         every = self.numerics.shepard_every
         if every and self.steps % every == 0:
@@ -112,6 +109,13 @@ class Simulation:
             hook(self, dt)
         self.wall_seconds += _time.perf_counter() - t0
         return dt
+
+    def _remove_lost_fluid(self) -> None:
+        s, lo, hi = self.state, self.grid.lo, self.grid.hi
+        left, bad = remove_lost_fluid(s.n_active, s.kind, s.x, s.y, s.z, s.vx, s.vy, s.vz, lo[0], lo[1], lo[2],
+                                      hi[0], hi[1], hi[2], s.rho, self.rho_min, self.rho_max)
+        self.lost_left_domain += left
+        self.lost_bad_density += bad
 
     def apply_shepard_filter(self) -> None:
         """Replace fluid densities by their Shepard-filtered values (seed Eqs. 6-7)."""
