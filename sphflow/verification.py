@@ -137,13 +137,28 @@ def run_hydrostatic_tank(dims: int = 2, dp: float = 0.004, t_end: float = 0.5, a
     )
 
 
-def write_dam_break_report(result: DamBreakResult, out_dir: Path) -> list[Path]:
-    """CSV of the front history and comparison, the resolved config, and a PNG/SVG picture."""
+def _pyplot():
     import matplotlib
 
-    matplotlib.use("Agg")
+    matplotlib.use("Agg")  # files only: no display is needed or assumed
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def _save_figure(fig, out_dir: Path, stem: str) -> list[Path]:
+    paths = []
+    for ext in ("png", "svg"):
+        path = out_dir / f"{stem}.{ext}"
+        fig.savefig(path, dpi=120)
+        paths.append(path)
+    _pyplot().close(fig)
+    return paths
+
+
+def write_dam_break_report(result: DamBreakResult, out_dir: Path) -> list[Path]:
+    """CSV of the front history and comparison, the resolved config, and a PNG/SVG picture."""
+    plt = _pyplot()
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / "front_history.csv", out_dir / "front_comparison.csv", out_dir / "config.json"]
     result.history.to_csv(paths[0], index=False)
@@ -160,21 +175,12 @@ def write_dam_break_report(result: DamBreakResult, out_dir: Path) -> list[Path]:
     ax.set_title("2D dam break: surge front")
     ax.legend()
     fig.tight_layout()
-    for ext in ("png", "svg"):
-        p = out_dir / f"front.{ext}"
-        fig.savefig(p, dpi=120)
-        paths.append(p)
-    plt.close(fig)
-    return paths
+    return paths + _save_figure(fig, out_dir, "front")
 
 
 def write_hydrostatic_report(result: HydrostaticResult, out_dir: Path) -> list[Path]:
     """CSV of pressure against depth, the resolved config, and a PNG/SVG picture."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     out_dir.mkdir(parents=True, exist_ok=True)
     table = pd.DataFrame({"z_m": result.z, "pressure_pa": result.pressure, "pressure_exact_pa": result.pressure_exact})
     paths = [out_dir / "pressure.csv", out_dir / "config.json"]
@@ -189,9 +195,4 @@ def write_hydrostatic_report(result: HydrostaticResult, out_dir: Path) -> list[P
     ax.set_title(f"hydrostatic tank: mean error {result.mean_relative_error:.1%} (lower half)")
     ax.legend()
     fig.tight_layout()
-    for ext in ("png", "svg"):
-        p = out_dir / f"pressure.{ext}"
-        fig.savefig(p, dpi=120)
-        paths.append(p)
-    plt.close(fig)
-    return paths
+    return paths + _save_figure(fig, out_dir, "pressure")
