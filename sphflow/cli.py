@@ -16,6 +16,8 @@ CHECKS = ("dam_break", "hydrostatic")
 def _check(args) -> int:
     from . import verification
 
+    if args.divisions < 4:
+        raise ValueError(f"--divisions = {args.divisions} is out of range: allowed >= 4")
     out = Path(args.out) / args.case
     if args.case == "dam_break":
         result = verification.run_dam_break(divisions=args.divisions, alpha=args.alpha)
@@ -65,9 +67,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if getattr(args, "divisions", 4) < 4:
-        print(f"sphflow: error: --divisions = {args.divisions} is out of range: allowed >= 4", file=sys.stderr)
-        return 2
     try:
         return args.func(args)
     except ValueError as err:  # ConfigError and argument range errors: clear message, no traceback

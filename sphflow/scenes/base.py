@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..config import RunConfig
+from ..config import ConfigError, RunConfig
 from ..sph.eos import hydrostatic_density
 from ..sph.state import FLUID, WALL, ParticleState
 
@@ -100,23 +100,17 @@ def build_state(config: RunConfig, fluid_points: np.ndarray, wall_points: np.nda
 
 
 def check_dims(name: str, dims) -> None:
-    from ..config import ConfigError
-
     if dims not in (2, 3):
         raise ConfigError(f"scene.dims = {dims!r} is out of range for scene {name!r}: allowed 2 or 3")
 
 
 def check_positive(where: str, value, unit: str = "m") -> None:
-    from ..config import ConfigError
-
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (value > 0) or not math.isfinite(value):
         raise ConfigError(f"{where} = {value!r} is out of range: allowed > 0 {unit}")
 
 
 def check_resolved(where: str, length: float, dp: float, cells: int = 4) -> None:
     """A length must span at least a few particle spacings to be represented at all."""
-    from ..config import ConfigError
-
     if length < cells * dp:
         raise ConfigError(
             f"{where} = {length!r} m is too short for numerics.dp = {dp!r} m: allowed >= {cells} dp = {cells * dp:.4g} m"

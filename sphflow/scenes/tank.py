@@ -11,7 +11,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..config import RunConfig
+from ..config import ConfigError, RunConfig
 from .base import SceneSetup, build_state, check_dims, check_positive, check_resolved, lattice, open_tank_walls, wall_layers
 
 
@@ -36,8 +36,6 @@ class HydrostaticTank:
             check_positive(f"scene.{key}", getattr(self, key))
             check_resolved(f"scene.{key}", getattr(self, key), dp)
         if not (isinstance(self.freeboard, (int, float)) and 0 <= self.freeboard < math.inf):
-            from ..config import ConfigError
-
             raise ConfigError(f"scene.freeboard = {self.freeboard!r} is out of range: allowed finite and >= 0 m")
 
     def max_flow_speed(self, config: RunConfig) -> float:

@@ -84,7 +84,7 @@ class Simulation:
         self._remove_lost_fluid()  # before anything reads a state changed from outside
         sort_by_cell(s, g)
         n = s.n_active
-        if n == 0 or s.count(FLUID) == 0 and not self.post_step:
+        if n == 0 or (s.count(FLUID) == 0 and not self.post_step):
             raise NumericalFailure("no fluid particles left in the domain")
         save_state(n, *self._args_state())
         self._rates()
