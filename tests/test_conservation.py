@@ -10,6 +10,7 @@
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from sphflow.api import build_simulation
 from sphflow.config import FluidConfig, NumericsConfig, RunConfig, validate
@@ -62,8 +63,10 @@ def test_energy_never_grows_in_a_settling_tank():
     assert e[-1] < e[0]  # and something was dissipated
 
 
-def test_nan_density_particle_is_removed_and_counted():
-    config = RunConfig(scene=HydrostaticTank(dims=2), numerics=NumericsConfig(dp=0.005, alpha=0.1))
+@pytest.mark.parametrize("shepard_every", [35, 1])  # 1: the filter runs right after the removal
+def test_nan_density_particle_is_removed_and_counted(shepard_every):
+    config = RunConfig(scene=HydrostaticTank(dims=2),
+                       numerics=NumericsConfig(dp=0.005, alpha=0.1, shepard_every=shepard_every))
     sim, _ = build_simulation(config)
     s = sim.state
     victim = int(np.flatnonzero(s.kind == FLUID)[10])
@@ -74,3 +77,17 @@ def test_nan_density_particle_is_removed_and_counted():
     n = s.n_active
     assert np.isfinite(s.rho[:n]).all() and np.isfinite(s.x[:n]).all()
     assert (s.kind == GONE).sum() == 1
+
+
+def test_shepard_filter_ignores_fluid_removed_earlier_in_the_step():
+    # A particle flagged GONE after the corrector is still inside the cell ranges until the next
+    # sort; the filter that may run in between must not read its (NaN) density.
+    config = RunConfig(scene=HydrostaticTank(dims=2), numerics=NumericsConfig(dp=0.005, alpha=0.1))
+    sim, _ = build_simulation(config)
+    s = sim.state
+    victim = int(np.flatnonzero(s.kind[: s.n_active] == FLUID)[40])
+    s.kind[victim] = GONE
+    s.rho[victim] = np.nan
+    sim.apply_shepard_filter()
+    fluid = s.kind[: s.n_active] == FLUID
+    assert np.isfinite(s.rho[: s.n_active][fluid]).all()

@@ -13,8 +13,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..config import RunConfig
-from ..config import ConfigError
+from ..config import ConfigError, RunConfig
 from .base import SceneSetup, build_state, check_positive, check_resolved, inside_box, lattice, open_tank_walls, wall_layers
 
 

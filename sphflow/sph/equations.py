@@ -12,8 +12,9 @@ artificial viscosity (Eq. 3, Monaghan 1992)
 with v_ij = v_i - v_j and r_ij = r_i - r_j. Wall particles (dynamic boundary particles)
 take the continuity sum only (:func:`wall_continuity`); buffer particles take no sum (nothing
 acts on them) but act as sources on everyone else. Each i is written by one thread only, so
-the loops are race-free. The cell sort (see neighbours) orders particles as fluid, buffer,
-walls, gone, so each function runs over one contiguous block.
+the loops are race-free. The cell sort (see neighbours) puts the moving particles (fluid and
+buffer, mixed in cell order) before the walls, and gone particles last, so each function runs
+over one contiguous block.
 
 Shepard filter (seed Eqs. 6-7): rho_i = sum_j m_j W_ij / sum_j (m_j/rho_j) W_ij, self included.
 """
@@ -25,7 +26,7 @@ import math
 from numba import njit, prange
 
 from .kernels import grad_factor, kernel_value
-from .state import FLUID
+from .state import FLUID, GONE
 
 #: eta^2 = 0.01 h^2 keeps mu_ij finite when two particles nearly coincide (seed Eq. 3).
 ETA2_COEF = 0.01
@@ -174,7 +175,7 @@ def shepard_density(
             for yc in range(y_first, y_last + 1):
                 row = (zc * ncy + yc) * ncx  # moving ranges only: walls are not sources here
                 for j in range(cell_start[row + x_first], cell_start[row + x_last + 1]):
-                    if j == i:
+                    if j == i or kind[j] == GONE:  # removed this step, not yet sorted out
                         continue
                     dx = x_i - x[j]
                     dy = y_i - y[j]

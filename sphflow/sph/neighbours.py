@@ -1,9 +1,10 @@
 """Cell-linked-list neighbour search with particles reordered by cell.
 
 The grid has cells of side 2h / CELLS_PER_SUPPORT over the domain box. Cell index
-c = ix + ncx (iy + ncy iz), so the three cells ix-1..ix+1 of one (iy, iz) row are consecutive
+c = ix + ncx (iy + ncy iz), so the cells ix-reach..ix+reach of one (iy, iz) row are consecutive
 and, once particles are sorted by cell, their particles form one contiguous index range: a
-particle's neighbours lie in 9 contiguous ranges (3 in 2D), read sequentially from memory.
+particle's neighbours lie in (2 reach + 1)^2 contiguous ranges (2 reach + 1 in 2D) per block,
+read sequentially from memory.
 
 The sort key puts moving particles (fluid and buffer) first, all in cell order, then the
 walls in cell order, then the gone particles: key = c for moving particles, ncells + c for
