@@ -12,4 +12,5 @@ def build_simulation(config: RunConfig) -> tuple[Simulation, SceneSetup]:
     validate(config)
     setup = config.scene.build(config)
     sim = Simulation(setup.state, setup.domain_lo, setup.domain_hi, setup.dims, config.fluid, config.numerics)
+    sim.post_step.extend(setup.hooks)
     return sim, setup

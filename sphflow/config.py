@@ -83,6 +83,14 @@ class TimeConfig:
     """Interval between samples of the run's probes [s]."""
     max_steps: int = 0
     """Stop after this many steps even before t_end; 0 = no limit."""
+    stop_when_steady: bool = True
+    """End the run once the probes are stationary (conduit scenes), at t >= min_time."""
+    min_time: float = 0.5
+    """Earliest time a run may stop as steady [s]; covers the spin-up."""
+    steady_window: float = 0.2
+    """Length of each of the two windows whose probe means must agree [s]."""
+    steady_tolerance_dp: float = 0.3
+    """Agreement tolerance of window means, in units of dp (elevations) [1]."""
 
 
 @dataclass(frozen=True)
@@ -91,6 +99,10 @@ class OutputConfig:
 
     directory: str = "results"
     """Folder that receives run files [path]."""
+    vtk_snapshots: bool = False
+    """Write particle snapshots for ParaView (.vtu series with a .pvd index) next to the run file."""
+    vtk_interval: float = 0.05
+    """Interval between particle snapshots [s]."""
 
 
 @dataclass(frozen=True)
@@ -149,6 +161,15 @@ def validate(config: RunConfig) -> RunConfig:
     _check("numerics.rho_max_ratio", n.rho_max_ratio, 1 < n.rho_max_ratio < 10, "(1, 10)")
     _check("time.t_end", t.t_end, t.t_end > 0, "> 0 s")
     _check("time.output_interval", t.output_interval, 0 < t.output_interval <= t.t_end, f"(0, t_end = {t.t_end}] s")
+    _check("time.min_time", t.min_time, t.min_time >= 0, ">= 0 s (a value past t_end never stops early)")
+    _check("time.steady_window", t.steady_window, t.steady_window >= t.output_interval,
+           f">= output_interval = {t.output_interval} s")
+    _check("time.steady_tolerance_dp", t.steady_tolerance_dp, t.steady_tolerance_dp > 0, "> 0")
+    o = config.output
+    if not isinstance(o.vtk_snapshots, bool):
+        raise ConfigError(f"output.vtk_snapshots = {o.vtk_snapshots!r} has the wrong type: allowed true or false")
+    _finite("output.vtk_interval", o.vtk_interval)
+    _check("output.vtk_interval", o.vtk_interval, o.vtk_interval > 0, "> 0 s")
     _check("time.max_steps", t.max_steps,
            isinstance(t.max_steps, int) and not isinstance(t.max_steps, bool) and t.max_steps >= 0, "an integer >= 0")
 

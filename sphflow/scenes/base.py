@@ -26,6 +26,8 @@ class SceneSetup:
     domain_hi: tuple[float, float, float]
     dims: int
     info: dict = field(default_factory=dict)
+    hooks: list = field(default_factory=list)
+    """Post-step callables (open boundaries), run in order after every step."""
 
 
 def wall_layers(coef_h: float) -> int:

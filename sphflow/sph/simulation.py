@@ -50,6 +50,7 @@ class Simulation:
         self.steps = 0
         self.last_dt = math.nan
         self.pair_interactions = 0
+        self.particle_steps = 0  # sum over steps of the active particles (the cost measure)
         self.lost_left_domain = 0
         self.lost_bad_density = 0
         self.wall_seconds = 0.0
@@ -86,6 +87,7 @@ class Simulation:
         n = s.n_active
         if n == 0 or (s.count(FLUID) == 0 and not self.post_step):
             raise NumericalFailure("no fluid particles left in the domain")
+        self.particle_steps += n
         save_state(n, *self._args_state())
         self._rates()
         dt = time_step(n, s.kind, s.ax, s.ay, s.az, s.sound, s.visc_rate, self.h, self.numerics.courant)

@@ -1,0 +1,55 @@
+"""Steady-state detection on probe time series.
+
+The probes are stationary when the mean over the latest window and the mean over the window
+before it differ by less than a tolerance for every probe signal (a signal that is NaN in both
+windows, such as a dry wall band, agrees with itself). With W samples per window, the run is
+steady at sample k when both windows [k-2W, k-W) and [k-W, k) agree; the steady window, over
+which results are averaged, is then [k-2W, k).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def window_means_agree(signals: np.ndarray, window: int, tolerance) -> bool:
+    """signals: (samples, n) array; tolerance: scalar or (n,). True if the last two windows agree."""
+    if window < 1 or signals.shape[0] < 2 * window:
+        return False
+    older = signals[-2 * window:-window]
+    newer = signals[-window:]
+    with np.errstate(invalid="ignore"):
+        older_mean = np.nanmean(older, axis=0) if np.isfinite(older).any() else np.full(signals.shape[1], np.nan)
+        newer_mean = np.nanmean(newer, axis=0) if np.isfinite(newer).any() else np.full(signals.shape[1], np.nan)
+    # A signal must be NaN (dry) in every sample of both windows or in none of them.
+    all_nan = np.isnan(older).all(axis=0) & np.isnan(newer).all(axis=0)
+    none_nan = np.isfinite(older).all(axis=0) & np.isfinite(newer).all(axis=0)
+    if not np.all(all_nan | none_nan):
+        return False
+    gap = np.abs(newer_mean - older_mean)
+    tol = np.broadcast_to(np.asarray(tolerance, dtype=np.float64), gap.shape)
+    return bool(np.all(all_nan | (gap <= tol)))
+
+
+class SteadyDetector:
+    """Feed it one signal vector per sample; it says when the last 2 windows agree."""
+
+    def __init__(self, window: int, tolerance, min_samples: int = 0):
+        self.window = int(window)
+        self.tolerance = tolerance
+        self.min_samples = int(min_samples)
+        self.rows: list[np.ndarray] = []
+        self.steady_at: int | None = None  # index of the first sample after the steady window
+
+    def add(self, signal) -> bool:
+        self.rows.append(np.asarray(signal, dtype=np.float64).ravel())
+        if self.steady_at is None and len(self.rows) >= max(self.min_samples, 2 * self.window):
+            if window_means_agree(np.stack(self.rows), self.window, self.tolerance):
+                self.steady_at = len(self.rows)
+        return self.steady_at is not None
+
+    def steady_slice(self) -> slice | None:
+        """Sample indices of the steady window, or None if never steady."""
+        if self.steady_at is None:
+            return None
+        return slice(self.steady_at - 2 * self.window, self.steady_at)

@@ -1,0 +1,553 @@
+"""One netCDF4 file per run: what the run measured, what it concluded, and how it was made.
+
+The layout is the contract in docs/run_file_schema.md. Everything downstream (the study
+aggregation, the reports) reads these files alone, so :func:`build_run_dataset` checks every
+name and shape before anything is written: a mistake shows up as a clear ``ValueError`` at
+the end of the run that made it, not as a puzzling figure weeks later.
+
+Files are written atomically (:func:`atomic_write`): a temporary file in the same folder is
+written, flushed to disk and renamed into place, so a run killed mid-write never leaves a
+half file under the final name, and the study runner can trust that a file that opens with
+``status == "complete"`` (:func:`run_file_status`) need not be run again.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import functools
+import importlib.metadata
+import json
+import math
+import os
+import secrets
+import subprocess
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import netCDF4
+import numpy as np
+import xarray as xr
+
+from sphflow import __version__ as _SPHFLOW_VERSION
+
+#: Kinds of cross-section, in the order they appear along the pipe.
+SECTION_KINDS = ("gauge", "upstream", "bend", "downstream")
+#: Walls of a cross-section; "outer" is the wall away from the bend centre.
+SIDES = ("inner", "outer")
+#: Flow types; the index is the value stored in ``flow_class``.
+FLOW_CLASSES = ("no_turning", "helical", "choking", "unstable")
+#: Variables a file must hold to count as complete.
+REQUIRED_VARIABLES = ("time", "surface_elevation", "flow_class", "beta", "xi")
+#: Allowed values of the ``status`` attribute; only "complete" files are final.
+RUN_STATUSES = ("complete", "failed")
+CONVENTIONS = "CF-1.10, ACDD-1.3"
+#: zlib level for float variables: level 4 gets most of the gain of 9 at a fraction of the time.
+COMPLEVEL = 4
+
+# name -> (dims, units, long_name)
+SERIES: dict[str, tuple[tuple[str, ...], str, str]] = {
+    "surface_elevation": (("time", "section", "side"), "m",
+                          "free-surface elevation at the wall above the local invert (NaN when dry)"),
+    "crown_wetted": (("time", "section"), "1", "crown wetted (1) or dry (0)"),
+    "gauge_depth": (("time",), "m", "flow depth at the gauge section"),
+    "inflow_discharge": (("time",), "m3 s-1", "discharge through the inflow section"),
+    "outflow_discharge": (("time",), "m3 s-1", "discharge through the outflow section"),
+    "specific_energy": (("time", "section"), "m", "specific energy of the cross-section"),
+    "active_particles": (("time",), "1", "number of active fluid particles"),
+    "leaked_particles": (("time",), "1",
+                         "cumulative number of fluid particles lost through walls or by bad density"),
+    "max_density_deviation": (("time",), "1", "maximum of |rho/rho0 - 1| over the fluid"),
+}
+#: Series the caller must supply; the others are written as all-NaN when not measured.
+REQUIRED_SERIES = ("surface_elevation",)
+
+MEANS: dict[str, tuple[tuple[str, ...], str, str]] = {
+    "mean_surface_elevation": (("section", "side"), "m",
+                               "steady-window mean of surface_elevation (NaN without a steady window)"),
+    "mean_specific_energy": (("section",), "m",
+                             "steady-window mean of specific_energy (NaN without a steady window)"),
+}
+
+# name -> (units, long_name); flow_class is int8, the others float64
+RESULTS: dict[str, tuple[str, str]] = {
+    "flow_class": ("1", "flow type in the bend"),
+    "beta": ("degree", "first bend angle where the outer-wall wave reaches the crown (NaN if never)"),
+    "xi": ("1", "bend loss coefficient (seed Eq. 11)"),
+    "cv_rmse": ("1", "CV(RMSE) of the surface profile against the reference (seed Eq. 13)"),
+    "steady_from": ("s", "start of the steady window (NaN if never steady)"),
+    "gauge_depth_mean": ("m", "achieved gauge depth (steady-window mean)"),
+    "discharge_mean": ("m3 s-1", "achieved inflow discharge (steady-window mean)"),
+}
+FLOAT_RESULTS = tuple(name for name in RESULTS if name != "flow_class")
+
+# name -> (units, long_name) of the coordinates
+COORDINATES: dict[str, tuple[str, str]] = {
+    "time": ("s", "simulated time of the sample"),
+    "section": ("1", "section index, ordered by arc length s"),
+    "s": ("m", "arc length along the centreline from the bend start (negative upstream)"),
+    "theta": ("degree", "angle from the bend start (NaN outside the bend)"),
+    "section_kind": ("1", "kind of section: " + ", ".join(SECTION_KINDS)),
+    "side": ("1", "wall of the section: inner (towards the bend centre) or outer"),
+}
+
+#: Attributes the caller must give; the rest of the schema's attributes have defaults.
+REQUIRED_ATTRS = ("run_id", "parameters", "status", "wall_time_s", "steps", "particles",
+                  "particle_steps", "simulated_time_s")
+_INT_ATTRS = ("steps", "particles", "particle_steps")
+_FLOAT_ATTRS = ("wall_time_s", "simulated_time_s", "particle_steps_per_second")
+_JSON_ATTRS = ("parameters", "classification_evidence")
+#: Order of the schema's attributes in the file (extra caller attributes follow).
+_ATTR_ORDER = ("Conventions", "title", "summary", "date_created", "history", "run_id", "status",
+               "failure_reason", "parameters", "classification_evidence", "sphflow_version",
+               "numba_version", "numpy_version", "xarray_version", "git_commit", "wall_time_s",
+               "steps", "particles", "particle_steps", "particle_steps_per_second",
+               "simulated_time_s")
+
+
+# --------------------------------------------------------------------------- building
+
+
+def build_run_dataset(*, time, s, theta_deg, section_kind, series: Mapping[str, Any],
+                      means: Mapping[str, Any], results: Mapping[str, Any],
+                      attrs: Mapping[str, Any]) -> xr.Dataset:
+    """Assemble and check a run dataset that follows docs/run_file_schema.md.
+
+    ``series`` holds the time series (``surface_elevation`` required, any other one absent
+    is written as all-NaN with a ``comment``), ``means`` the steady-window means (absent =
+    NaN), ``results`` the scalars (``flow_class`` required, absent floats = NaN), ``attrs``
+    the global attributes (see :data:`REQUIRED_ATTRS`; defaults are filled for the rest).
+    Works for runs that failed early: zero time samples and all-NaN results are fine.
+    """
+    t = _time_axis(time)
+    s_arr, theta, kinds = _section_axes(s, theta_deg, section_kind)
+    sizes = {"time": t.size, "section": s_arr.size, "side": len(SIDES)}
+    data_vars = {}
+    data_vars.update(_array_vars("series", series, SERIES, REQUIRED_SERIES, sizes))
+    data_vars.update(_array_vars("means", means, MEANS, (), sizes))
+    data_vars.update(_result_vars(results))
+    coords = {
+        "time": ("time", t),
+        "section": ("section", np.arange(s_arr.size, dtype=np.int32)),
+        "s": ("section", s_arr),
+        "theta": ("section", theta),
+        "section_kind": ("section", kinds),
+        "side": ("side", np.array(SIDES, dtype=str)),
+    }
+    ds = xr.Dataset(data_vars, coords=coords, attrs=_global_attrs(attrs))
+    for name, (units, long_name) in COORDINATES.items():
+        ds[name].attrs.update(units=units, long_name=long_name)
+    return ds
+
+
+def _time_axis(time) -> np.ndarray:
+    """Sample times must be finite and strictly increasing: the reports plot against them."""
+    t = _as_float("time", time)
+    if t.ndim != 1:
+        raise ValueError(f"time has shape {t.shape}; expected a 1-D array (time,)")
+    if not np.all(np.isfinite(t)):
+        raise ValueError(f"time holds non-finite values at indices {np.flatnonzero(~np.isfinite(t)).tolist()}")
+    if t.size > 1 and not np.all(np.diff(t) > 0):
+        bad = np.flatnonzero(np.diff(t) <= 0).tolist()
+        raise ValueError(f"time must be strictly increasing; it is not after indices {bad}")
+    return t
+
+
+def _section_axes(s, theta_deg, section_kind):
+    """Check the section coordinates against each other (the schema ties theta to the kind)."""
+    s_arr = _as_float("s", s)
+    if s_arr.ndim != 1:
+        raise ValueError(f"s has shape {s_arr.shape}; expected a 1-D array (section,)")
+    n = s_arr.size
+    theta = _as_float("theta_deg", theta_deg)
+    if theta.shape != (n,):
+        raise ValueError(f"theta_deg has shape {theta.shape}; expected (section={n},)")
+    kinds = np.asarray(section_kind, dtype=str)
+    if kinds.shape != (n,):
+        raise ValueError(f"section_kind has shape {kinds.shape}; expected (section={n},)")
+    unknown = sorted(set(kinds.tolist()) - set(SECTION_KINDS))
+    if unknown:
+        raise ValueError(f"section_kind holds unknown kind(s) {unknown}; allowed {list(SECTION_KINDS)}")
+    if not np.all(np.isfinite(s_arr)):
+        raise ValueError(f"s holds non-finite values at sections {np.flatnonzero(~np.isfinite(s_arr)).tolist()}")
+    if n > 1 and not np.all(np.diff(s_arr) > 0):
+        raise ValueError("s must be strictly increasing: sections are indexed in order of arc length; "
+                         f"it is not after sections {np.flatnonzero(np.diff(s_arr) <= 0).tolist()}")
+    in_bend = kinds == "bend"
+    bad = np.flatnonzero(in_bend & ~np.isfinite(theta)).tolist()
+    if bad:
+        raise ValueError(f"theta_deg must be finite at bend sections; it is not at sections {bad}")
+    bad = np.flatnonzero(~in_bend & ~np.isnan(theta)).tolist()
+    if bad:
+        raise ValueError(f"theta_deg must be NaN outside the bend; it is not at sections {bad} "
+                         f"(kinds {kinds[bad].tolist()})")
+    return s_arr, theta, kinds
+
+
+def _as_float(name: str, value) -> np.ndarray:
+    try:
+        return np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} cannot be read as an array of floats: {exc}") from None
+
+
+def _array_vars(group: str, given: Mapping[str, Any], spec, required, sizes) -> dict:
+    """Check names and shapes of one group of arrays; fill the optional absent ones with NaN."""
+    unknown = sorted(set(given) - set(spec))
+    if unknown:
+        raise ValueError(f"{group}: unknown name(s) {unknown}; known: {list(spec)}")
+    missing = [name for name in required if name not in given]
+    if missing:
+        raise ValueError(f"{group}: missing required {missing}")
+    out = {}
+    for name, (dims, units, long_name) in spec.items():
+        expected = tuple(sizes[d] for d in dims)
+        attrs = {"units": units, "long_name": long_name}
+        if name in given:
+            arr = _as_float(f"{group}[{name!r}]", given[name])
+            if arr.shape != expected:
+                wanted = ", ".join(f"{d}={k}" for d, k in zip(dims, expected))
+                raise ValueError(f"{group}[{name!r}] has shape {arr.shape}; expected ({wanted})")
+        else:
+            arr = np.full(expected, np.nan)
+            attrs["comment"] = "not measured in this run (all NaN)"
+        out[name] = (dims, arr, attrs)
+    return out
+
+
+def _result_vars(results: Mapping[str, Any]) -> dict:
+    unknown = sorted(set(results) - set(RESULTS))
+    if unknown:
+        raise ValueError(f"results: unknown name(s) {unknown}; known: {list(RESULTS)}")
+    if "flow_class" not in results:
+        raise ValueError("results: missing required 'flow_class' (use 3 = unstable for a failed run)")
+    out = {"flow_class": ((), np.int8(_flow_class(results["flow_class"])), flow_class_attrs())}
+    for name in FLOAT_RESULTS:
+        value = results.get(name, math.nan)
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"results[{name!r}] = {value!r} is not a number (use NaN when undetermined)") from None
+        units, long_name = RESULTS[name]
+        out[name] = ((), np.float64(value), {"units": units, "long_name": long_name})
+    return out
+
+
+def _flow_class(value) -> int:
+    ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+    if not ok and isinstance(value, (float, np.floating)) and float(value).is_integer():
+        value, ok = int(value), True
+    if not ok or not 0 <= int(value) < len(FLOW_CLASSES):
+        raise ValueError(f"results['flow_class'] = {value!r} is not a flow class: allowed integers "
+                         f"0..{len(FLOW_CLASSES) - 1} ({', '.join(FLOW_CLASSES)})")
+    return int(value)
+
+
+def flow_class_attrs() -> dict:
+    """CF flag attributes of ``flow_class``; flag_values has the variable's own type (int8)."""
+    units, long_name = RESULTS["flow_class"]
+    return {"units": units, "long_name": long_name,
+            "flag_values": np.arange(len(FLOW_CLASSES), dtype=np.int8),
+            "flag_meanings": " ".join(FLOW_CLASSES)}
+
+
+# --------------------------------------------------------------------------- attributes
+
+
+def _global_attrs(attrs: Mapping[str, Any]) -> dict:
+    """Check the caller's attributes and fill the provenance ones it did not give."""
+    missing = [name for name in REQUIRED_ATTRS if name not in attrs]
+    if missing:
+        raise ValueError(f"attrs: missing required attribute(s) {missing}; required: {list(REQUIRED_ATTRS)}")
+    out = {name: _attr_value(name, value) for name, value in attrs.items()}
+    run_id = out["run_id"]
+    if not isinstance(run_id, str) or not run_id:
+        raise ValueError(f"attrs['run_id'] = {run_id!r}: expected a non-empty string")
+    out.setdefault("failure_reason", "")
+    out.setdefault("classification_evidence", "{}")
+    _check_status(out["status"], out["failure_reason"])
+    for name in _INT_ATTRS:
+        if not isinstance(out[name], int) or out[name] < 0:
+            raise ValueError(f"attrs[{name!r}] = {attrs[name]!r}: expected an integer >= 0")
+    if "particle_steps_per_second" not in out:
+        wall = out["wall_time_s"] if isinstance(out["wall_time_s"], (int, float)) else math.nan
+        out["particle_steps_per_second"] = out["particle_steps"] / wall if wall > 0 else math.nan
+    for name in _FLOAT_ATTRS:
+        if not isinstance(out[name], (int, float)):
+            raise ValueError(f"attrs[{name!r}] = {attrs[name]!r}: expected a number (NaN when unknown)")
+        out[name] = float(out[name])
+    now = _utc_now()
+    defaults = {
+        "Conventions": CONVENTIONS,
+        "title": f"sphflow run {run_id}",
+        "summary": _default_summary(out["parameters"]),
+        "date_created": now,
+        "history": f"{now} sphflow {_SPHFLOW_VERSION}: run {run_id} written by sphflow.io.runfile",
+    }
+    defaults.update(package_versions())
+    defaults["git_commit"] = git_commit()
+    for name, value in defaults.items():
+        out.setdefault(name, value)
+    ordered = {name: out[name] for name in _ATTR_ORDER if name in out}
+    ordered.update((name, value) for name, value in out.items() if name not in ordered)
+    return ordered
+
+
+def _check_status(status, failure_reason) -> None:
+    if status not in RUN_STATUSES:
+        raise ValueError(f"attrs['status'] = {status!r}: allowed {list(RUN_STATUSES)}")
+    if not isinstance(failure_reason, str):
+        raise ValueError(f"attrs['failure_reason'] = {failure_reason!r}: expected a string")
+    if status == "failed" and not failure_reason:
+        raise ValueError("attrs['status'] = 'failed' needs a non-empty attrs['failure_reason']")
+
+
+def _attr_value(name: str, value):
+    """netCDF attributes hold strings, numbers and numeric arrays only; dicts become JSON."""
+    if name in _JSON_ATTRS:
+        return _json_attr(name, value)
+    if isinstance(value, (bool, np.bool_)) or value is None:
+        raise ValueError(f"attrs[{name!r}] = {value!r}: netCDF attributes cannot hold "
+                         "booleans or None; use a number or a string")
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value)
+    if isinstance(value, Mapping):
+        return _json_attr(name, value)
+    if isinstance(value, (list, tuple, np.ndarray)):
+        arr = np.asarray(value)
+        if arr.ndim == 1 and arr.dtype.kind in "iuf":
+            return arr
+    raise ValueError(f"attrs[{name!r}] = {value!r}: expected a string, a number, "
+                     "a 1-D numeric array or a dict (stored as JSON)")
+
+
+def _json_attr(name: str, value) -> str:
+    """Store a mapping as sorted, strict JSON; a string must already be a JSON object."""
+    if isinstance(value, str):
+        try:
+            parsed = json.loads(value)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"attrs[{name!r}] is a string but not valid JSON: {exc}") from None
+        if not isinstance(parsed, dict):
+            raise ValueError(f"attrs[{name!r}] must be a JSON object, got {type(parsed).__name__}")
+        return value
+    if not isinstance(value, Mapping):
+        raise ValueError(f"attrs[{name!r}] = {value!r}: expected a dict or a JSON object string")
+    try:
+        return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"attrs[{name!r}] cannot be stored as strict JSON: {exc}") from None
+
+
+def _default_summary(parameters_json: str) -> str:
+    scene = json.loads(parameters_json).get("scene", {})
+    name = scene.get("name", "unknown") if isinstance(scene, dict) else "unknown"
+    return (f"Weakly compressible SPH simulation (sphflow) of scene '{name}': free-surface "
+            "elevation at both walls of each cross-section, crown contact, discharges, "
+            "flow class, wave angle beta and bend loss coefficient xi.")
+
+
+def _utc_now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of the packages that shape a run's numbers, for the file's provenance."""
+    try:
+        numba_version = importlib.metadata.version("numba")
+    except importlib.metadata.PackageNotFoundError:
+        numba_version = "not installed"
+    return {"sphflow_version": _SPHFLOW_VERSION, "numba_version": numba_version,
+            "numpy_version": np.__version__, "xarray_version": xr.__version__}
+
+
+@functools.lru_cache(maxsize=8)
+def git_commit(directory: str | os.PathLike | None = None) -> str:
+    """``git rev-parse HEAD`` of the checkout holding ``directory`` (default: this package).
+
+    "unknown" when it is not a git checkout or git is missing. Cached: a study writes many
+    files from one process, and the code does not change under a running process.
+    """
+    directory = Path(directory) if directory is not None else Path(__file__).resolve().parent
+    try:
+        done = subprocess.run(["git", "rev-parse", "HEAD"], cwd=directory, capture_output=True,
+                              text=True, timeout=10, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    commit = done.stdout.strip()
+    if done.returncode != 0 or not commit:
+        return "unknown"
+    return commit
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def atomic_write(path: str | os.PathLike, write: Callable[[Path], Any]) -> Path:
+    """Call ``write(tmp)`` on a temporary file next to ``path``, fsync it, rename it into place.
+
+    The temporary name starts with "." and ends with ".tmp" so that globbing for ``*.nc``
+    never picks it up. On any failure (including KeyboardInterrupt) the temporary file is
+    removed and a file already at ``path`` is left untouched. Creates the parent folder.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _create_temporary(path)
+    try:
+        write(tmp)
+        _fsync_file(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        raise
+    _fsync_directory(path.parent)
+    return path
+
+
+def _create_temporary(path: Path) -> Path:
+    """Create an empty, unique temporary file; os.open with 0o666 lets the umask set the mode."""
+    while True:
+        tmp = path.with_name(f".{path.name}.{secrets.token_hex(6)}.tmp")
+        try:
+            fd = os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        return tmp
+
+
+def _fsync_file(path: Path) -> None:
+    with open(path, "rb+") as handle:
+        os.fsync(handle.fileno())
+
+
+def _fsync_directory(folder: Path) -> None:
+    """Make the rename itself durable (POSIX); not every platform or file system allows it."""
+    if os.name != "posix":
+        return
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def compression_encoding(ds: xr.Dataset) -> dict:
+    """zlib (level :data:`COMPLEVEL`, with shuffle) on every non-scalar float variable.
+
+    Dimension coordinates get no ``_FillValue``: CF forbids missing values in them.
+    """
+    encoding = {}
+    for name, var in ds.variables.items():
+        if var.dtype.kind == "f" and var.ndim > 0:
+            encoding[name] = {"zlib": True, "complevel": COMPLEVEL, "shuffle": True}
+            if name in ds.dims:
+                encoding[name]["_FillValue"] = None
+    return encoding
+
+
+def write_netcdf_atomic(ds: xr.Dataset, path: str | os.PathLike) -> Path:
+    """Write ``ds`` as compressed netCDF4, atomically. Stale encodings (from a read) are dropped."""
+    clean = ds.drop_encoding()
+    encoding = compression_encoding(clean)
+    return atomic_write(path, lambda tmp: clean.to_netcdf(tmp, engine="netcdf4", format="NETCDF4",
+                                                          encoding=encoding))
+
+
+def write_run_file(ds: xr.Dataset, path: str | os.PathLike) -> Path:
+    """Write a run dataset (from :func:`build_run_dataset`) to ``path``; returns the path."""
+    missing = [name for name in REQUIRED_VARIABLES if name not in ds.variables]
+    if missing:
+        raise ValueError(f"write_run_file: the dataset lacks required variable(s) {missing}")
+    return write_netcdf_atomic(ds, path)
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def read_netcdf_loaded(path: str | os.PathLike) -> xr.Dataset:
+    """Open, load everything into memory and close, so the file may be replaced afterwards."""
+    with xr.open_dataset(path, engine="netcdf4", decode_timedelta=False) as ds:
+        return ds.load()
+
+
+def read_run_file(path: str | os.PathLike) -> xr.Dataset:
+    """The run dataset at ``path``, fully in memory, with the file closed."""
+    return read_netcdf_loaded(path)
+
+
+def run_file_status(path: str | os.PathLike) -> tuple[str, str]:
+    """("complete", ""), ("missing", reason) or ("corrupt", reason); never raises.
+
+    Complete means: the file opens, holds :data:`REQUIRED_VARIABLES` (all readable) and
+    has ``status == "complete"``. Anything else must be run again.
+    """
+    path = Path(path)
+    try:
+        if not path.exists():
+            return "missing", f"no run file at {path}"
+        if not path.is_file():
+            return "corrupt", f"{path} is not a regular file"
+        return _inspect(path)
+    except Exception as exc:  # a bad file must never stop a study
+        return "corrupt", f"{path} cannot be read: {type(exc).__name__}: {exc}"
+
+
+def _inspect(path: Path) -> tuple[str, str]:
+    try:
+        nc = netCDF4.Dataset(path, "r")
+    except Exception as exc:
+        return "corrupt", f"{path} does not open as netCDF4: {exc}"
+    try:
+        missing = [name for name in REQUIRED_VARIABLES if name not in nc.variables]
+        if missing:
+            return "corrupt", f"{path} lacks required variable(s) {missing}"
+        for name in REQUIRED_VARIABLES:
+            nc.variables[name][...]  # reading proves the data chunks are intact
+        status = nc.getncattr("status") if "status" in nc.ncattrs() else None
+        if status != "complete":
+            reason = nc.getncattr("failure_reason") if "failure_reason" in nc.ncattrs() else ""
+            detail = f": {reason}" if reason else ""
+            return "corrupt", f"{path} has status {status!r}, not 'complete'{detail}"
+        return "complete", ""
+    finally:
+        nc.close()
+
+
+__all__ = [
+    "SECTION_KINDS",
+    "SIDES",
+    "FLOW_CLASSES",
+    "REQUIRED_VARIABLES",
+    "RUN_STATUSES",
+    "CONVENTIONS",
+    "COMPLEVEL",
+    "SERIES",
+    "REQUIRED_SERIES",
+    "MEANS",
+    "RESULTS",
+    "FLOAT_RESULTS",
+    "REQUIRED_ATTRS",
+    "build_run_dataset",
+    "flow_class_attrs",
+    "package_versions",
+    "git_commit",
+    "atomic_write",
+    "compression_encoding",
+    "write_netcdf_atomic",
+    "write_run_file",
+    "read_netcdf_loaded",
+    "read_run_file",
+    "run_file_status",
+]

@@ -1,0 +1,319 @@
+"""The study file: one row per run, with the swept parameters as coordinates.
+
+Reports need the results of a whole study side by side (an onset map over h0/D and Fr0, a
+sensitivity table over alpha and dp). :func:`aggregate_runs` gathers the scalar results of
+the run files into one table along dimension ``run``; :func:`unstack_onto` turns that table
+into a grid. The run files stay the source of truth: the study file can always be rebuilt
+from them, so a run file that is incomplete or damaged is skipped with a warning rather than
+stopping the aggregation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import warnings
+from collections import defaultdict
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import netCDF4
+import numpy as np
+import xarray as xr
+
+from sphflow import __version__ as _SPHFLOW_VERSION
+from sphflow.io.runfile import (
+    CONVENTIONS,
+    FLOAT_RESULTS,
+    RESULTS,
+    _utc_now,
+    flow_class_attrs,
+    read_netcdf_loaded,
+    run_file_status,
+    write_netcdf_atomic,
+)
+
+#: Run attributes copied into the study file, with (units, long_name).
+RUN_COSTS: dict[str, tuple[str, str]] = {
+    "wall_time_s": ("s", "wall-clock time of the run"),
+    "particles": ("1", "number of particles of the run"),
+    "particle_steps": ("1", "particles x time steps of the run"),
+}
+#: String variables per run, with their long_name.
+RUN_LABELS: dict[str, str] = {
+    "status": "status of the run file",
+    "failure_reason": "why the run failed or was classified unstable (empty when none)",
+    "case": "label of the run in figures and tables",
+}
+
+
+def axis_name(dotted: str) -> str:
+    """Coordinate name of a swept parameter: "scene.h0_over_D" -> "scene__h0_over_D"."""
+    return dotted.replace(".", "__")
+
+
+# --------------------------------------------------------------------------- aggregation
+
+
+def aggregate_runs(run_paths: Iterable[str | os.PathLike], *, study_name: str, axes: list[str],
+                   case_labels: Mapping[str, str] | None = None,
+                   base_parameters: Mapping[str, Any] | None = None) -> xr.Dataset:
+    """One row per complete run along ``run``; coordinates ``run_id`` and one per axis.
+
+    ``axes`` are dotted paths into each run's ``parameters`` ("scene.h0_over_D").
+    ``case_labels`` maps run_id -> label (default: "axis=value, ..."). Runs whose file is
+    missing, incomplete, corrupt or lacks an axis are skipped with one ``UserWarning``
+    listing them; a run_id seen twice is kept once. An axis that no readable run has raises
+    ``ValueError`` (a misspelt axis, not a bad file). Rows are sorted by axis values.
+    """
+    axes = list(axes)
+    if len(set(axes)) != len(axes):
+        raise ValueError(f"aggregate_runs: axes {axes} name a parameter twice")
+    rows, skipped = _read_rows(run_paths)
+    rows = _attach_axes(rows, axes, skipped)
+    if skipped:
+        listing = "; ".join(f"{path}: {reason}" for path, reason in skipped)
+        warnings.warn(f"study {study_name!r}: skipped {len(skipped)} run file(s): {listing}",
+                      UserWarning, stacklevel=2)
+    rows.sort(key=lambda row: (tuple(_sort_key(v) for v in row["axes"]), row["run_id"]))
+    return _study_dataset(rows, skipped, study_name=study_name, axes=axes,
+                          case_labels=dict(case_labels or {}), base_parameters=base_parameters)
+
+
+def _read_rows(run_paths) -> tuple[list[dict], list[tuple[str, str]]]:
+    rows, skipped, seen = [], [], {}
+    for path in run_paths:
+        path = Path(path)
+        state, reason = run_file_status(path)
+        if state != "complete":
+            skipped.append((str(path), f"{state}: {reason}"))
+            continue
+        try:
+            row = _read_row(path)
+        except Exception as exc:  # a bad file must never stop the aggregation
+            skipped.append((str(path), f"unreadable: {type(exc).__name__}: {exc}"))
+            continue
+        if row["run_id"] in seen:
+            skipped.append((str(path), f"duplicate of run {row['run_id']} in {seen[row['run_id']]}"))
+            continue
+        seen[row["run_id"]] = str(path)
+        rows.append(row)
+    return rows, skipped
+
+
+def _read_row(path: Path) -> dict:
+    """The scalars and attributes of one run; netCDF4 directly, since no array is needed."""
+    with netCDF4.Dataset(path, "r") as nc:
+        nc.set_auto_mask(False)
+        attrs = {name: nc.getncattr(name) for name in nc.ncattrs()}
+        results = {name: nc.variables[name][...].item() if name in nc.variables else math.nan
+                   for name in RESULTS}
+    parameters = json.loads(attrs.get("parameters", "{}"))
+    if not isinstance(parameters, dict):
+        raise ValueError("its parameters attribute is not a JSON object")
+    missing = [name for name in ("run_id", *RUN_COSTS) if name not in attrs]
+    if missing:
+        raise ValueError(f"it lacks attribute(s) {missing}")
+    return {
+        "path": str(path),
+        "run_id": str(attrs["run_id"]),
+        "parameters": parameters,
+        "results": results,
+        "wall_time_s": float(attrs["wall_time_s"]),
+        "particles": int(attrs["particles"]),
+        "particle_steps": int(attrs["particle_steps"]),
+        "status": str(attrs.get("status", "")),
+        "failure_reason": str(attrs.get("failure_reason", "")),
+    }
+
+
+_MISSING = object()
+
+
+def _lookup(parameters: Mapping, dotted: str):
+    node: Any = parameters
+    for key in dotted.split("."):
+        if not isinstance(node, Mapping) or key not in node:
+            return _MISSING
+        node = node[key]
+    return node
+
+
+def _attach_axes(rows: list[dict], axes: list[str], skipped: list) -> list[dict]:
+    """Give each row its axis values; a row lacking one is skipped, an axis no row has raises."""
+    found = defaultdict(int)
+    kept = []
+    for row in rows:
+        values = [_lookup(row["parameters"], axis) for axis in axes]
+        for axis, value in zip(axes, values):
+            found[axis] += value is not _MISSING
+        absent = [axis for axis, value in zip(axes, values) if value is _MISSING]
+        if absent:
+            skipped.append((row["path"], f"its parameters lack {absent}"))
+            continue
+        row["axes"] = [_scalar(axis, value) for axis, value in zip(axes, values)]
+        kept.append(row)
+    never = [axis for axis in axes if rows and found[axis] == 0]
+    if never:
+        known = sorted(_dotted_keys(rows[0]["parameters"]))
+        raise ValueError(f"aggregate_runs: no run has parameter(s) {never}; known: {known}")
+    return kept
+
+
+def _scalar(axis: str, value):
+    """Coordinates hold scalars; a list-valued parameter is labelled by its JSON text."""
+    if isinstance(value, (Mapping, list, tuple)):
+        return json.dumps(value, sort_keys=True)
+    if value is None:
+        return "null"
+    return value
+
+
+def _sort_key(value):
+    """Numbers before text, so an axis that mixes both still sorts instead of raising."""
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return (0, float(value), "")
+    return (1, 0.0, str(value))
+
+
+def _dotted_keys(node: Mapping, prefix: str = ""):
+    for key, value in node.items():
+        path = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            yield from _dotted_keys(value, f"{path}.")
+        else:
+            yield path
+
+
+def _axis_array(values: list) -> np.ndarray:
+    """One dtype per axis: bool, int64, float64, or strings when the values are mixed."""
+    if values and all(isinstance(v, (bool, np.bool_)) for v in values):
+        return np.array(values, dtype=bool)
+    numeric = all(isinstance(v, (int, float, np.integer, np.floating))
+                  and not isinstance(v, (bool, np.bool_)) for v in values)
+    if values and numeric:
+        if all(isinstance(v, (int, np.integer)) for v in values):
+            return np.array(values, dtype=np.int64)
+        return np.array(values, dtype=np.float64)
+    if not values:
+        return np.array([], dtype=np.float64)
+    return np.array([str(v) for v in values], dtype=str)
+
+
+def _default_label(axes: list[str], values: list) -> str:
+    parts = []
+    for axis, value in zip(axes, values):
+        text = f"{value:g}" if isinstance(value, float) else str(value)
+        parts.append(f"{axis}={text}")
+    return ", ".join(parts)
+
+
+def _strings(values: list[str]) -> np.ndarray:
+    return np.array(values, dtype=str) if values else np.array([], dtype=str)
+
+
+def _study_dataset(rows, skipped, *, study_name, axes, case_labels, base_parameters) -> xr.Dataset:
+    data_vars = {"flow_class": ("run", np.array([r["results"]["flow_class"] for r in rows], dtype=np.int8),
+                                flow_class_attrs())}
+    for name in FLOAT_RESULTS:
+        units, long_name = RESULTS[name]
+        data_vars[name] = ("run", np.array([r["results"][name] for r in rows], dtype=np.float64),
+                           {"units": units, "long_name": long_name})
+    for name, (units, long_name) in RUN_COSTS.items():
+        dtype = np.float64 if name == "wall_time_s" else np.int64
+        data_vars[name] = ("run", np.array([r[name] for r in rows], dtype=dtype),
+                           {"units": units, "long_name": long_name})
+    labels = [case_labels.get(r["run_id"], _default_label(axes, r["axes"])) for r in rows]
+    columns = {"status": [r["status"] for r in rows], "failure_reason": [r["failure_reason"] for r in rows],
+               "case": labels}
+    for name, long_name in RUN_LABELS.items():
+        data_vars[name] = ("run", _strings(columns[name]), {"units": "1", "long_name": long_name})
+    coords = {"run_id": ("run", _strings([r["run_id"] for r in rows]),
+                         {"units": "1", "long_name": "content-hash identifier of the run"})}
+    for i, axis in enumerate(axes):
+        coords[axis_name(axis)] = ("run", _axis_array([r["axes"][i] for r in rows]),
+                                   {"long_name": f"swept parameter {axis}", "parameter": axis})
+    attrs = _study_attrs(study_name, axes, skipped, base_parameters, len(rows))
+    return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+
+
+def _study_attrs(study_name, axes, skipped, base_parameters, n_runs) -> dict:
+    try:
+        parameters_json = json.dumps(dict(base_parameters or {}), sort_keys=True,
+                                     separators=(",", ":"), allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"aggregate_runs: base_parameters cannot be stored as strict JSON: {exc}") from None
+    now = _utc_now()
+    return {
+        "Conventions": CONVENTIONS,
+        "title": f"sphflow study {study_name}",
+        "summary": f"Scalar results of the {n_runs} complete run(s) of study '{study_name}', one row per run.",
+        "date_created": now,
+        "history": f"{now} sphflow {_SPHFLOW_VERSION}: aggregated by sphflow.io.studyfile",
+        "study": str(study_name),
+        "axes": " ".join(axis_name(axis) for axis in axes),
+        "parameters_json": parameters_json,
+        "skipped_runs": json.dumps([{"path": p, "reason": r} for p, r in skipped]),
+        "sphflow_version": _SPHFLOW_VERSION,
+    }
+
+
+# --------------------------------------------------------------------------- files
+
+
+def write_study_file(ds: xr.Dataset, path: str | os.PathLike) -> Path:
+    """Write the study dataset atomically (temporary file + rename), compressed like run files."""
+    return write_netcdf_atomic(ds, path)
+
+
+def read_study_file(path: str | os.PathLike) -> xr.Dataset:
+    """The study dataset at ``path``, fully in memory, with the file closed."""
+    return read_netcdf_loaded(path)
+
+
+# --------------------------------------------------------------------------- grids
+
+
+def unstack_onto(ds: xr.Dataset, dims: list[str]) -> xr.Dataset:
+    """Put the runs onto a grid over ``dims`` (dotted paths or coordinate names).
+
+    Grid points without a run get NaN (which turns ``flow_class`` into float). Two runs on
+    the same grid point would be ambiguous, so they raise ``ValueError`` naming them: add the
+    parameter that tells them apart to ``dims``, or select one of them first.
+    """
+    names = [axis_name(d) for d in dims]
+    if not names or len(set(names)) != len(names):
+        raise ValueError(f"unstack_onto: dims must be distinct and non-empty, got {list(dims)}")
+    along_run = [name for name, coord in ds.coords.items() if coord.dims == ("run",)]
+    absent = [name for name in names if name not in along_run]
+    if absent:
+        raise ValueError(f"unstack_onto: {absent} are not coordinates along 'run'; available: {along_run}")
+    _check_unique(ds, names)
+    if len(names) == 1:
+        return ds.swap_dims({"run": names[0]}).sortby(names[0])
+    return ds.set_index(run=names).unstack("run")
+
+
+def _check_unique(ds: xr.Dataset, names: list[str]) -> None:
+    points = defaultdict(list)
+    ids = ds["run_id"].values if "run_id" in ds.coords else np.arange(ds.sizes["run"])
+    columns = [ds[name].values.tolist() for name in names]
+    for i, key in enumerate(zip(*columns)):
+        points[key].append(str(ids[i]))
+    clashes = {key: runs for key, runs in points.items() if len(runs) > 1}
+    if clashes:
+        text = "; ".join(f"({', '.join(map(str, key))}): runs {', '.join(runs)}" for key, runs in clashes.items())
+        raise ValueError(f"unstack_onto: several runs share a grid point of ({', '.join(names)}): {text}; "
+                         "add the parameter that tells them apart to dims, or select one run first")
+
+
+__all__ = [
+    "RUN_COSTS",
+    "RUN_LABELS",
+    "axis_name",
+    "aggregate_runs",
+    "write_study_file",
+    "read_study_file",
+    "unstack_onto",
+]

@@ -1,0 +1,256 @@
+"""One run end to end: build, simulate with probes, stop when steady, classify, write the file.
+
+:func:`run_one` is what ``sphflow run``, the study executors and cluster jobs call. A numerical
+failure is a result: the run is classified ``unstable`` with its reason and its file is still
+written. Only infrastructure errors (a bad path, a killed process) raise, so a study may retry
+them. The file is written atomically, so a run killed mid-way leaves no file at ``run_path``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .api import build_simulation
+from .config import RunConfig, run_id, to_dict, validate
+from .diagnostics.classify import FLOW_CLASSES, UNSTABLE, classify
+from .diagnostics.loss import bend_loss, cv_rmse, profile_at, read_reference_profile
+from .diagnostics.steady import SteadyDetector
+from .io.runfile import build_run_dataset, write_run_file
+from .sph.simulation import NumericalFailure
+from .sph.state import FLUID
+
+#: A fluid speed above this multiple of the scene's energy bound is a blow-up.
+SPEED_BLOWUP_FACTOR = 5.0
+
+
+@dataclass
+class Recorder:
+    """Samples a conduit run's probes every output interval and watches for steadiness."""
+
+    config: RunConfig
+    setup: object
+    samples: dict = field(default_factory=lambda: {k: [] for k in (
+        "time", "surface_elevation", "crown_wetted", "gauge_depth", "inflow_discharge", "outflow_discharge",
+        "specific_energy", "active_particles", "leaked_particles", "max_density_deviation")})
+    failure: str = ""
+
+    def __post_init__(self):
+        info = self.setup.info
+        self.probe = info["probe"]
+        self.sections = info["sections"]
+        self.kinds = np.array([sec.kind for sec in self.sections])
+        self.theta = np.array([sec.theta_deg for sec in self.sections], dtype=np.float64)
+        self.s = np.array([sec.s for sec in self.sections], dtype=np.float64)
+        self.gauge = int(np.flatnonzero(self.kinds == "gauge")[0])
+        t, dp = self.config.time, self.config.numerics.dp
+        window = max(1, int(round(t.steady_window / t.output_interval)))
+        min_samples = int(math.ceil(t.min_time / t.output_interval)) + 1
+        self.watched = np.flatnonzero(np.isin(self.kinds, ("gauge", "bend")))
+        self.detector = SteadyDetector(window, t.steady_tolerance_dp * dp, min_samples)
+        self.window = window
+        self.speed_limit = SPEED_BLOWUP_FACTOR * self.config.scene.max_flow_speed(self.config)
+        self.particle_volume = dp**3
+        self._last = (0.0, 0, 0)
+
+    def sample(self, sim) -> None:
+        state, info = sim.state, self.setup.info
+        probe = self.probe.sample(state)
+        n = state.n_active
+        fluid = state.kind[:n] == FLUID
+        rho = state.rho[:n][fluid]
+        speed2 = state.vx[:n][fluid] ** 2 + state.vy[:n][fluid] ** 2 + state.vz[:n][fluid] ** 2
+        entered, left = info["inflow"].entered, info["outflow"].left_outflow
+        t_last, entered_last, left_last = self._last
+        dt = sim.time - t_last
+        rec = self.samples
+        rec["time"].append(sim.time)
+        rec["surface_elevation"].append(probe["surface_elevation"])
+        rec["crown_wetted"].append(probe["crown_wetted"])
+        rec["gauge_depth"].append(probe["depth"][self.gauge])
+        rec["specific_energy"].append(probe["specific_energy"])
+        vol = self.particle_volume
+        rec["inflow_discharge"].append((entered - entered_last) * vol / dt if dt > 0 else math.nan)
+        rec["outflow_discharge"].append((left - left_last) * vol / dt if dt > 0 else math.nan)
+        rec["active_particles"].append(float(np.count_nonzero(fluid)))
+        rec["leaked_particles"].append(float(self.leaked(sim)))
+        rho0 = self.config.fluid.rho0
+        rec["max_density_deviation"].append(float(np.max(np.abs(rho / rho0 - 1.0))) if rho.size else math.nan)
+        self._last = (sim.time, entered, left)
+        if speed2.size and not float(np.max(speed2)) <= self.speed_limit**2:  # also catches NaN
+            raise NumericalFailure(f"velocity blow-up at t = {sim.time:.4g} s: max fluid speed "
+                                   f"{math.sqrt(float(np.max(speed2))):.3g} m/s > {self.speed_limit:.3g} m/s")
+        signal = np.concatenate([probe["surface_elevation"][self.watched].ravel(), [probe["depth"][self.gauge]]])
+        self.detector.add(signal)
+
+    def leaked(self, sim) -> int:
+        return sim.lost_left_domain + sim.lost_bad_density + self.probe.leaked(sim.state)
+
+    def should_stop(self, sim) -> bool:
+        t = self.config.time
+        if t.stop_when_steady and self.detector.steady_at is not None and sim.time >= t.min_time:
+            return True
+        entered = max(self.setup.info["inflow"].entered + self._initial_fluid, 1)
+        return self.leaked(sim) > 0.05 * entered  # hopeless; classify() will call it unstable
+
+    _initial_fluid = 0
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        out = {}
+        n_sec = len(self.sections)
+        shapes = {"surface_elevation": (0, n_sec, 2), "crown_wetted": (0, n_sec), "specific_energy": (0, n_sec)}
+        for key, values in self.samples.items():
+            out[key] = np.asarray(values, dtype=np.float64) if values else np.zeros(shapes.get(key, (0,)))
+        return out
+
+
+def _progress_printer(stream, t_end: float) -> Callable:
+    state = {"last": 0.0, "start": _time.perf_counter(), "steps": 0}
+
+    def show(sim) -> None:
+        now = _time.perf_counter()
+        if now - state["last"] < 1.0 and sim.time < t_end:
+            return
+        elapsed = now - state["start"]
+        rate = sim.steps / elapsed if elapsed > 0 else 0.0
+        eta = max(0.0, elapsed * (t_end - sim.time) / sim.time) if sim.time > 0 else math.inf
+        eta_text = f"{int(eta // 60)}:{int(eta % 60):02d}" if math.isfinite(eta) else "?"
+        end = "\r" if stream.isatty() else "\n"
+        print(f"  t = {sim.time:.3f}/{t_end:g} s  {sim.steps} steps  {rate:.0f} steps/s  "
+              f"ETA {eta_text} (at most; the run stops when steady)", end=end, file=stream, flush=True)
+        state["last"] = now
+
+    return show
+
+
+def run_one(config: RunConfig, run_path, log_path=None, reference_profile=None,
+            progress: bool = False) -> str:
+    """Run ``config``, write its netCDF file at ``run_path``, return the flow class name."""
+    validate(config)
+    run_path = Path(run_path)
+    reference = read_reference_profile(reference_profile) if reference_profile else None
+    started = _time.perf_counter()
+    sim, setup = build_simulation(config)
+    if "probe" not in setup.info:
+        raise ValueError(f"scene {config.scene.name!r} has no section probes; run_one needs a conduit scene "
+                         f"(pipe_bend or straight_pipe)")
+    recorder = Recorder(config, setup)
+    recorder._initial_fluid = sim.state.count(FLUID)
+    show = _progress_printer(sys.stderr, config.time.t_end) if progress else None
+    snapshots = _snapshot_writer(config, run_path, sim) if config.output.vtk_snapshots else None
+
+    def stop(s) -> bool:
+        if show:
+            show(s)
+        if snapshots:
+            snapshots(s)
+        return recorder.should_stop(s)
+
+    failure = ""
+    try:
+        sim.run(config.time.t_end, sample=recorder.sample, sample_interval=config.time.output_interval,
+                max_steps=config.time.max_steps, stop=stop)
+    except (NumericalFailure, FloatingPointError, ZeroDivisionError) as err:
+        failure = f"{type(err).__name__}: {err}"
+    if show:
+        print(file=sys.stderr)
+    wall = _time.perf_counter() - started
+    ds, summary = _results_dataset(config, setup, sim, recorder, failure, reference, reference_profile, wall)
+    write_run_file(ds, run_path)
+    if log_path is not None:
+        Path(log_path).parent.mkdir(parents=True, exist_ok=True)
+        Path(log_path).write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    return FLOW_CLASSES[summary["flow_class"]]
+
+
+def _results_dataset(config, setup, sim, recorder, failure, reference, reference_path, wall):
+    info = setup.info
+    arrays = recorder.arrays()
+    n_samples = len(arrays["time"])
+    steady = recorder.detector.steady_slice()
+    window = steady if steady is not None else slice(max(0, n_samples - 2 * recorder.window), n_samples)
+    dp, D = config.numerics.dp, info["diameter"]
+    entered = info["inflow"].entered + recorder._initial_fluid
+    leaked = int(arrays["leaked_particles"][-1]) if n_samples else 0
+    flow_class, beta, evidence = classify(
+        window=window, theta_deg=recorder.theta, section_kind=recorder.kinds,
+        crown_wetted=arrays["crown_wetted"], surface_elevation=arrays["surface_elevation"],
+        gauge_depth=arrays["gauge_depth"], h0=info["h0"], diameter=D, dp=dp, failure=failure,
+        leaked=leaked, entered=entered)
+    evidence["steady"] = steady is not None
+    with np.errstate(invalid="ignore"):
+        def mean(name):
+            values = arrays[name][window]
+            if values.size == 0 or steady is None:
+                return np.full(values.shape[1:], np.nan)
+            return np.nanmean(np.where(np.isfinite(values), values, np.nan), axis=0)
+
+        mean_surface = mean("surface_elevation")
+        mean_energy = mean("specific_energy")
+        gauge_mean = float(mean("gauge_depth")) if n_samples else math.nan
+        discharge_mean = float(mean("inflow_discharge")) if n_samples else math.nan
+    centreline = info["centreline"]
+    heads = mean_energy + centreline.invert_z(recorder.s)
+    downstream = np.flatnonzero(recorder.kinds == "downstream")
+    xi = math.nan
+    if len(downstream) and flow_class != UNSTABLE:
+        xi = bend_loss(float(heads[recorder.gauge]), float(heads[downstream[-1]]), info["mean_velocity"],
+                       config.fluid.gravity)
+        evidence["xi_sections"] = [int(recorder.gauge), int(downstream[-1])]
+    cv = math.nan
+    if reference is not None and flow_class != UNSTABLE:
+        axis, positions, z_ref = reference
+        cv = cv_rmse(profile_at(axis, positions, recorder.theta, recorder.s, mean_surface[:, 0]), z_ref)
+    results = {"flow_class": int(flow_class), "beta": beta, "xi": xi, "cv_rmse": cv,
+               "steady_from": float(arrays["time"][steady.start]) if steady is not None else math.nan,
+               "gauge_depth_mean": gauge_mean, "discharge_mean": discharge_mean}
+    particles = int(np.max(arrays["active_particles"])) if n_samples else sim.state.count(FLUID)
+    attrs = {
+        "run_id": run_id(config), "parameters": to_dict(config), "status": "complete",
+        "failure_reason": failure or evidence.get("reason", "") if flow_class == UNSTABLE else "",
+        "classification_evidence": evidence, "wall_time_s": wall, "steps": sim.steps,
+        "particles": sim.state.n_active, "particle_steps": sim.particle_steps,
+        "simulated_time_s": sim.time,
+        "title": f"sphflow run {run_id(config)}: {config.scene.name}",
+        "prescribed_discharge": info["discharge"], "h0": info["h0"], "buffer_rows": info["buffer_rows"],
+        "buffer_velocity": info["buffer_velocity"], "fluid_particles_max": particles,
+        "pair_interactions": sim.pair_interactions,
+    }
+    if reference_path:
+        attrs["reference_profile"] = str(reference_path)
+    ds = build_run_dataset(
+        time=arrays["time"], s=recorder.s, theta_deg=recorder.theta, section_kind=recorder.kinds,
+        series={k: v for k, v in arrays.items() if k != "time"},
+        means={"mean_surface_elevation": mean_surface, "mean_specific_energy": mean_energy},
+        results=results, attrs=attrs)
+    summary = {**results, "run_id": attrs["run_id"], "wall_time_s": wall, "steps": sim.steps,
+               "particle_steps": sim.particle_steps, "simulated_time_s": sim.time,
+               "failure_reason": attrs["failure_reason"], "evidence": evidence,
+               "particle_steps_per_second": sim.particle_steps / wall if wall > 0 else math.nan}
+    return ds, summary
+
+
+def _snapshot_writer(config, run_path: Path, sim):
+    from .io.vtk import SnapshotSeries
+
+    series = SnapshotSeries(run_path.parent / f"{run_path.stem}_vtk", "particles")
+    next_time = [0.0]
+
+    def write(s) -> None:
+        if s.time + 1e-12 < next_time[0]:
+            return
+        st = s.state
+        n = st.n_active
+        points = np.stack([st.x[:n], st.y[:n], st.z[:n]], axis=1)
+        series.add(s.time, points, {"velocity": np.stack([st.vx[:n], st.vy[:n], st.vz[:n]], axis=1),
+                                    "density": st.rho[:n], "kind": st.kind[:n].astype(np.int32)})
+        next_time[0] += config.output.vtk_interval
+
+    return write

@@ -1,0 +1,234 @@
+"""Shared builder of circular-conduit scenes: walls, buffer-zone inflow, prefill, outflow, probes.
+
+Used by the pipe-bend and straight-pipe scenes. The inflow section is at s_in = -L_up (x_in),
+the outflow section at the downstream end; see sphflow.sph.open_boundaries for the buffer
+zone and sphflow.scenes.pipe_geometry for the lattices.
+
+Inflow state. Q follows from Fr0 = Q / sqrt(g D h0^4) (Hager). The buffer column has
+``rows`` lattice rows starting delta_z above the first wall layer; its speed is
+V_b = Q / (n dp^2) with n the particles per slice, so the prescribed discharge is exact for
+the discrete column. The gauge depth that this column produces downstream is matched to h0 by
+choosing ``rows`` (sphflow.scenes.gauge_matching).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import ConfigError, RunConfig
+from ..diagnostics.sections import Section, SectionProbe
+from ..hydraulics import discharge_from_froude, flow_area, supercritical_threshold_fr0
+from ..sph.eos import hydrostatic_density
+from ..sph.open_boundaries import BufferInflow, PlaneOutflow
+from ..sph.state import BUFFER, FLUID, GONE, WALL, ParticleState
+from .base import SceneSetup, wall_layers
+from .pipe_geometry import Centreline, sweep_section, wall_ring, water_column
+
+#: Slices in the recycled buffer column: the kernel support (2h) plus two, so that fluid at
+#: the inflow section always sees a full support of buffer particles upstream.
+BUFFER_EXTRA_SLICES = 2
+
+
+def buffer_slices(coef_h: float) -> int:
+    return int(math.ceil(2.0 * coef_h)) + BUFFER_EXTRA_SLICES
+
+
+@dataclass(frozen=True)
+class InflowSpec:
+    """The inflow a conduit scene asks for, resolved to numbers."""
+
+    diameter: float
+    h0: float
+    discharge: float
+    buffer_offset: float
+    rows: int
+    mode: str
+    prefill: bool
+
+
+def check_inflow_fields(scene, config: RunConfig) -> None:
+    """The checks shared by conduit scenes (issue: bad input is an error before compute)."""
+    from .base import check_positive
+
+    check_positive("scene.diameter", scene.diameter)
+    h0_over_D, froude = scene.h0_over_D, scene.froude
+    if not (isinstance(h0_over_D, (int, float)) and 0.0 < h0_over_D < 1.0):
+        raise ConfigError(f"scene.h0_over_D = {h0_over_D!r} is out of range: allowed (0, 1)")
+    if not (isinstance(froude, (int, float)) and math.isfinite(froude) and froude > 1.0):
+        raise ConfigError(f"scene.froude = {froude!r} is out of range: allowed > 1 (the buffer-zone inflow "
+                          f"of the seed prescribes supercritical flow; Fr0 <= 1 is not supercritical)")
+    threshold = float(supercritical_threshold_fr0(h0_over_D))
+    if froude <= threshold:
+        raise ConfigError(f"scene.froude = {froude!r} is out of range for h0/D = {h0_over_D}: allowed > "
+                          f"{threshold:.4g}, where the flow becomes supercritical (classical Froude number "
+                          f"V/sqrt(g A/b) = 1); the buffer-zone inflow is for supercritical flow")
+    offset = scene.buffer_offset_dp
+    if not (isinstance(offset, (int, float)) and math.isfinite(offset) and 0.0 <= offset <= 5.0):
+        raise ConfigError(f"scene.buffer_offset_dp = {offset!r} is out of range: allowed [0, 5] "
+                          f"(delta_z = buffer_offset_dp * dp, >= 0)")
+    if scene.inflow_mode not in ("recycle", "preload"):
+        raise ConfigError(f"scene.inflow_mode = {scene.inflow_mode!r} is out of range: allowed 'recycle' or 'preload'")
+    rows = scene.buffer_rows
+    if isinstance(rows, bool) or not isinstance(rows, int) or rows < 0:
+        raise ConfigError(f"scene.buffer_rows = {rows!r} is out of range: allowed an integer >= 0 (0 = matched "
+                          f"automatically to h0 at the gauge)")
+    dp = config.numerics.dp
+    D = scene.diameter
+    if D < 6 * dp:
+        raise ConfigError(f"scene.diameter = {D!r} m is too small for numerics.dp = {dp!r} m: allowed >= 6 dp = "
+                          f"{6 * dp:.4g} m (the pipe must span a few kernel supports)")
+    h0 = h0_over_D * D
+    if h0 < 2 * dp:
+        raise ConfigError(f"scene.h0_over_D = {h0_over_D!r} gives h0 = {h0:.4g} m, less than 2 dp = {2 * dp:.4g} m: "
+                          f"the flow would be under two particles deep")
+    if rows and (offset * dp - 0.5 * dp + rows * dp) > D:
+        raise ConfigError(f"scene.buffer_rows = {rows!r} is out of range: the column would rise above the crown "
+                          f"(allowed <= {int((D - offset * dp + 0.5 * dp) / dp)})")
+
+
+def column_energy(diameter: float, dp: float, offset: float, rows: int, discharge: float, gravity: float) -> float:
+    """Specific energy [m] of a buffer column: its top (hydrostatic head) plus V_b^2 / 2g."""
+    count = len(water_column(diameter, dp, offset - 0.5 * dp + rows * dp + 1e-9 * dp, offset))
+    if count == 0:
+        return math.inf
+    velocity = discharge / (count * dp * dp)
+    return offset - 0.5 * dp + rows * dp + velocity * velocity / (2.0 * gravity)
+
+
+def energy_matched_rows(diameter: float, dp: float, offset: float, h0: float, discharge: float,
+                        gravity: float) -> int:
+    """Rows of the buffer column whose specific energy equals that of uniform flow at depth h0.
+
+    The inflow transition is short and frictionless, so (Bernoulli) the flow downstream carries
+    the column's specific energy; with Q fixed, supercritical flow of that energy has depth h0
+    when the energies match. The uniform state is taken on the same lattice as the column (the
+    prefill's particles per section), so that the lattice's under-filling of the curved section
+    enters both sides alike. Only rows on the supercritical branch (energy falling as rows are
+    added) are candidates.
+    """
+    uniform = len(water_column(diameter, dp, h0 + 1e-9 * dp, dp))
+    target = h0 + (discharge / (uniform * dp * dp)) ** 2 / (2.0 * gravity)
+    best, best_gap, previous = 2, math.inf, math.inf
+    for rows in range(1, int((diameter - offset + 0.5 * dp) / dp) + 1):
+        energy = column_energy(diameter, dp, offset, rows, discharge, gravity)
+        if energy > previous:  # past the critical depth: subcritical branch
+            break
+        previous = energy
+        if abs(energy - target) < best_gap:
+            best, best_gap = rows, abs(energy - target)
+    return best
+
+
+def resolve_inflow(scene, config: RunConfig) -> InflowSpec:
+    D = scene.diameter
+    h0 = scene.h0_over_D * D
+    dp = config.numerics.dp
+    g = config.fluid.gravity
+    discharge = float(discharge_from_froude(scene.froude, h0, D, g))
+    offset = scene.buffer_offset_dp * dp
+    rows = scene.buffer_rows or energy_matched_rows(D, dp, offset, h0, discharge, g)
+    return InflowSpec(D, h0, discharge, offset, rows, scene.inflow_mode, scene.prefill)
+
+
+def max_conduit_speed(scene, config: RunConfig, drop: float) -> float:
+    """Energy bound on the flow speed: the inflow's total head spent falling to the lowest invert."""
+    D = scene.diameter
+    h0 = scene.h0_over_D * D
+    g = config.fluid.gravity
+    v0 = discharge_from_froude(scene.froude, h0, D, g) / flow_area(h0, D)
+    return math.sqrt(v0 * v0 + 2.0 * g * (h0 + max(drop, 0.0)))
+
+
+def column_template(inflow: InflowSpec, dp: float, rows: int) -> np.ndarray:
+    """(eta, zeta) of one buffer slice with ``rows`` rows."""
+    top = inflow.buffer_offset - 0.5 * dp + rows * dp
+    return water_column(inflow.diameter, dp, top + 1e-9 * dp, inflow.buffer_offset)
+
+
+def build_conduit(config: RunConfig, centreline: Centreline, inflow: InflowSpec,
+                  sections: list[Section]) -> SceneSetup:
+    f, num, t = config.fluid, config.numerics, config.time
+    dp, D = num.dp, inflow.diameter
+    mass = f.rho0 * dp**3
+    layers = wall_layers(num.coef_h)
+    s_in, s_out = centreline.s_inflow, centreline.s_outflow
+    x_in = float(centreline.frame(s_in)[0])
+    n_buffer = buffer_slices(num.coef_h)
+    buffer_length = n_buffer * dp
+
+    walls = sweep_section(centreline, wall_ring(D, dp, layers), s_in - buffer_length, s_out, dp)
+
+    template = column_template(inflow, dp, inflow.rows)
+    if len(template) == 0:
+        raise ConfigError(f"scene: the buffer column with {inflow.rows} rows and delta_z = "
+                          f"{inflow.buffer_offset:.4g} m holds no particles")
+    velocity = inflow.discharge / (len(template) * dp * dp)
+    z_in = float(centreline.invert_z(s_in))
+    top = inflow.buffer_offset - 0.5 * dp + inflow.rows * dp
+    template_rho = hydrostatic_density(top - template[:, 1], f.rho0, f.tait_b, f.gamma, f.gravity)
+    template_yz = np.stack([template[:, 0], template[:, 1] + z_in], axis=1)
+
+    if inflow.mode == "preload":
+        n_slices = int(math.ceil(velocity * t.t_end / dp)) + n_buffer
+    else:
+        n_slices = n_buffer
+    slice_x = x_in - (np.arange(n_slices) + 0.5) * dp
+    slope = centreline.slope
+    bx = np.repeat(slice_x, len(template))
+    by = np.tile(template_yz[:, 0], n_slices)
+    bz = np.tile(template_yz[:, 1], n_slices) + slope * (x_in - bx)
+    buffer = np.stack([bx, by, bz], axis=1)
+    buffer_rho = np.tile(template_rho, n_slices)
+
+    if inflow.prefill:
+        section = water_column(D, dp, inflow.h0 + 1e-9 * dp, dp)
+        fluid = sweep_section(centreline, section, s_in, min(0.0, s_out), dp)
+        prefill_velocity = inflow.discharge / (len(section) * dp * dp)
+        _, _, zeta = centreline.locate(fluid[:, 0], fluid[:, 1], fluid[:, 2])
+        fluid_rho = hydrostatic_density(inflow.h0 - zeta, f.rho0, f.tait_b, f.gamma, f.gravity)
+    else:
+        fluid = np.zeros((0, 3))
+        fluid_rho = np.zeros(0)
+        prefill_velocity = 0.0
+
+    if inflow.mode == "recycle":
+        full = len(water_column(D, dp, D + dp, dp))
+        capacity = int(full * (s_out - s_in) / dp * 1.1) + 4 * len(template)
+        spare = max(capacity - len(fluid), 4 * len(template))
+    else:
+        spare = 0
+
+    points = np.concatenate([fluid, buffer, walls])
+    lo = points.min(axis=0) - (layers + 4) * dp - 2.0 * num.h
+    hi = points.max(axis=0) + (layers + 4) * dp + 2.0 * num.h
+    spare_points = np.tile(lo, (spare, 1))
+    all_points = np.concatenate([points, spare_points])
+    kind = np.concatenate([np.full(len(fluid), FLUID, np.int8), np.full(len(buffer), BUFFER, np.int8),
+                           np.full(len(walls), WALL, np.int8), np.full(spare, GONE, np.int8)])
+    rho = np.concatenate([fluid_rho, buffer_rho, np.full(len(walls), f.rho0), np.full(spare, f.rho0)])
+    vx = np.concatenate([np.full(len(fluid), prefill_velocity), np.full(len(buffer), velocity),
+                         np.zeros(len(walls) + spare)])
+    vz = np.concatenate([np.full(len(fluid), -slope * prefill_velocity), np.full(len(buffer), -slope * velocity),
+                         np.zeros(len(walls) + spare)])
+    state = ParticleState(all_points[:, 0], all_points[:, 1], all_points[:, 2], vx, 0.0, vz, rho,
+                          np.full(len(all_points), mass), kind)
+
+    inflow_hook = BufferInflow(x_in, float(slice_x[-1]), template_yz, template_rho, velocity, dp, mass,
+                               mode=inflow.mode, buffer_length=buffer_length, slope=slope)
+    px, py, tx, ty, _, _ = centreline.frame(s_out)
+    z_out = float(centreline.invert_z(s_out))
+    outflow_hook = PlaneOutflow((float(px), float(py), z_out), (float(tx), float(ty), -slope))
+    probe = SectionProbe(centreline, D, dp, num.h, sections, f.rho0, f.tait_b, f.gamma, f.gravity)
+    info = {
+        "centreline": centreline, "diameter": D, "h0": inflow.h0, "discharge": inflow.discharge,
+        "mean_velocity": inflow.discharge / flow_area(inflow.h0, D), "buffer_velocity": velocity,
+        "buffer_rows": inflow.rows, "buffer_offset": inflow.buffer_offset, "inflow": inflow_hook,
+        "outflow": outflow_hook, "probe": probe, "sections": sections,
+        "particles_per_buffer_slice": len(template), "wall_particles": len(walls),
+    }
+    setup = SceneSetup(state, tuple(lo), tuple(hi), 3, info)
+    setup.hooks = [outflow_hook, inflow_hook]
+    return setup

@@ -1,0 +1,119 @@
+"""The pipe bend of the seed's experiment (Kolarevic et al.; seed sections 2-3).
+
+A circular conduit of diameter D: a straight reach L_up, a circular arc of radius R through
+the deflection angle Theta, a straight reach L_down; horizontal unless ``bottom_slope`` is set.
+Supercritical flow enters through the seed's buffer zone at the upstream end and leaves at the
+downstream end. Defaults are the experiment's: D = 0.15 m, D/R = 1/3, Theta = 45 deg,
+L_up = 2 m, L_down = 1.5 m, and the calibration inflow Q = 22.4 l/s at h0 = 0.09 m
+(h0/D = 0.6, Fr0 = 2.28). The scene files in studies/scenes/ shorten the reaches to what the
+flow needs (see the README).
+
+Probed sections: the gauge at ``gauge_distance`` upstream of the bend start, the bend every
+``section_step_deg`` from its start to Theta, and downstream sections 1, 2, 4 D past the bend
+end (those that fit before the outflow).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+from ..config import ConfigError, RunConfig
+from ..diagnostics.sections import Section
+from .base import SceneSetup, check_positive
+from .conduit import build_conduit, check_inflow_fields, max_conduit_speed, resolve_inflow
+from .pipe_geometry import Centreline
+
+
+def check_reach(where: str, length, config: RunConfig) -> None:
+    support = 2.0 * config.numerics.h
+    check_positive(where, length)
+    if length < support:
+        raise ConfigError(f"{where} = {length!r} m is shorter than the kernel support 2h = {support:.4g} m: "
+                          f"allowed >= {support:.4g} m")
+
+
+@dataclass(frozen=True)
+class PipeBend:
+    name: ClassVar[str] = "pipe_bend"
+    dims: ClassVar[int] = 3
+    diameter: float = 0.15
+    """Pipe diameter D [m]."""
+    bend_radius: float = 0.45
+    """Radius R of the bend centreline [m] (seed: D/R = 1/3)."""
+    deflection_deg: float = 45.0
+    """Deflection angle Theta of the bend [degree], in (0, 180]."""
+    upstream_length: float = 2.0
+    """Straight reach from the inflow section to the bend start [m]."""
+    downstream_length: float = 1.5
+    """Straight reach from the bend end to the outflow section [m]."""
+    bottom_slope: float = 0.0
+    """Invert slope S (drop per metre of centreline), in [0, 0.1]."""
+    h0_over_D: float = 0.6
+    """Relative inflow depth h0/D at the gauge."""
+    froude: float = 2.28
+    """Inflow Froude number Fr0 = Q / sqrt(g D h0^4)."""
+    gauge_distance: float = 0.3
+    """Distance of the gauging section upstream of the bend start [m]."""
+    section_step_deg: float = 2.5
+    """Spacing of the bend probe sections [degree]."""
+    buffer_offset_dp: float = 2.0
+    """delta_z / dp: gap between the wall particles and the buffer column (seed: 2)."""
+    buffer_rows: int = 0
+    """Rows of the buffer column; 0 = matched automatically so that the gauge depth is h0."""
+    inflow_mode: str = "recycle"
+    """'recycle' (short column refilled with outflow particles) or 'preload' (column V t_end long)."""
+    prefill: bool = True
+    """Start with the upstream reach filled with the uniform-flow state (the seed starts empty)."""
+
+    @property
+    def centreline(self) -> Centreline:
+        return Centreline(self.upstream_length, self.bend_radius, math.radians(self.deflection_deg),
+                          self.downstream_length, self.bottom_slope)
+
+    def validate(self, config: RunConfig) -> None:
+        check_inflow_fields(self, config)
+        D, R = self.diameter, self.bend_radius
+        check_positive("scene.bend_radius", R)
+        from .base import wall_layers
+
+        thickness = wall_layers(config.numerics.coef_h) * config.numerics.dp
+        if R <= 0.5 * D + thickness:
+            raise ConfigError(f"scene.bend_radius = {R!r} m is out of range: allowed > D/2 + wall thickness = "
+                              f"{0.5 * D + thickness:.4g} m (with R <= D/2 the bend would intersect itself)")
+        theta = self.deflection_deg
+        if not (isinstance(theta, (int, float)) and 0.0 < theta <= 180.0):
+            raise ConfigError(f"scene.deflection_deg = {theta!r} is out of range: allowed (0, 180] degree")
+        check_reach("scene.upstream_length", self.upstream_length, config)
+        check_reach("scene.downstream_length", self.downstream_length, config)
+        S = self.bottom_slope
+        if not (isinstance(S, (int, float)) and 0.0 <= S <= 0.1):
+            raise ConfigError(f"scene.bottom_slope = {S!r} is out of range: allowed [0, 0.1]")
+        g = self.gauge_distance
+        if not (isinstance(g, (int, float)) and 0.0 <= g < self.upstream_length - 2.0 * config.numerics.h):
+            raise ConfigError(f"scene.gauge_distance = {g!r} m is out of range: allowed [0, upstream_length - 2h) = "
+                              f"[0, {self.upstream_length - 2.0 * config.numerics.h:.4g}) m")
+        step = self.section_step_deg
+        if not (isinstance(step, (int, float)) and 0.1 <= step <= theta):
+            raise ConfigError(f"scene.section_step_deg = {step!r} is out of range: allowed [0.1, deflection_deg]")
+
+    def max_flow_speed(self, config: RunConfig) -> float:
+        c = self.centreline
+        return max_conduit_speed(self, config, self.bottom_slope * (c.s_outflow - c.s_inflow))
+
+    def sections(self, config: RunConfig) -> list[Section]:
+        c = self.centreline
+        out = [Section(-self.gauge_distance, math.nan, "gauge")]
+        count = int(math.floor(self.deflection_deg / self.section_step_deg + 1e-9))
+        for k in range(count + 1):
+            theta = k * self.section_step_deg
+            out.append(Section(self.bend_radius * math.radians(theta), theta, "bend"))
+        for multiple in (1.0, 2.0, 4.0):
+            s = c.arc_length + multiple * self.diameter
+            if s < c.s_outflow - 2.0 * config.numerics.h:
+                out.append(Section(s, math.nan, "downstream"))
+        return out
+
+    def build(self, config: RunConfig) -> SceneSetup:
+        return build_conduit(config, self.centreline, resolve_inflow(self, config), self.sections(config))

@@ -1,0 +1,66 @@
+"""A straight circular conduit with the buffer-zone inflow: the uniform-flow check.
+
+Supercritical uniform flow in a horizontal frictionless pipe has no reason to change along it,
+so after spin-up the depth at the gauge must stay h0 and the discharge Q. The gauge sits
+``gauge_distance`` upstream of the outflow section.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+from ..config import ConfigError, RunConfig
+from ..diagnostics.sections import Section
+from .base import SceneSetup
+from .conduit import build_conduit, check_inflow_fields, max_conduit_speed, resolve_inflow
+from .pipe_bend import check_reach
+from .pipe_geometry import Centreline
+
+
+@dataclass(frozen=True)
+class StraightPipe:
+    name: ClassVar[str] = "straight_pipe"
+    dims: ClassVar[int] = 3
+    diameter: float = 0.15
+    """Pipe diameter D [m]."""
+    length: float = 1.0
+    """Length from the inflow to the outflow section [m]."""
+    h0_over_D: float = 0.6
+    """Relative inflow depth h0/D."""
+    froude: float = 2.28
+    """Inflow Froude number Fr0 = Q / sqrt(g D h0^4)."""
+    gauge_distance: float = 0.3
+    """Distance of the gauging section upstream of the outflow section [m]."""
+    buffer_offset_dp: float = 2.0
+    """delta_z / dp (seed: 2)."""
+    buffer_rows: int = 0
+    """Rows of the buffer column; 0 = matched automatically to h0 at the gauge."""
+    inflow_mode: str = "recycle"
+    """'recycle' or 'preload'."""
+    prefill: bool = True
+    """Start filled with the uniform-flow state."""
+
+    @property
+    def centreline(self) -> Centreline:
+        # No bend: the whole pipe is the "upstream reach" ending at s = 0.
+        return Centreline(self.length, 1.0, 0.0, 0.0)
+
+    def validate(self, config: RunConfig) -> None:
+        check_inflow_fields(self, config)
+        check_reach("scene.length", self.length, config)
+        g = self.gauge_distance
+        if not (isinstance(g, (int, float)) and 0.0 <= g < self.length - 2.0 * config.numerics.h):
+            raise ConfigError(f"scene.gauge_distance = {g!r} m is out of range: allowed [0, length - 2h) = "
+                              f"[0, {self.length - 2.0 * config.numerics.h:.4g}) m")
+
+    def max_flow_speed(self, config: RunConfig) -> float:
+        return max_conduit_speed(self, config, 0.0)
+
+    def sections(self, config: RunConfig) -> list[Section]:
+        mid = -0.5 * self.length
+        return [Section(mid, math.nan, "upstream"), Section(-self.gauge_distance, math.nan, "gauge")]
+
+    def build(self, config: RunConfig) -> SceneSetup:
+        return build_conduit(config, self.centreline, resolve_inflow(self, config), self.sections(config))

@@ -1,0 +1,150 @@
+"""Open boundaries: the seed's buffer-zone inflow and a plane outflow (seed section 1, Figs. 4-5).
+
+Buffer zone. Upstream of the inflow section (the plane x = x_in, normal +x) particles of kind
+BUFFER form a water column: a cross-section pattern (the "template", in the (y, z) plane)
+repeated in slices dp apart along x. They carry the prescribed velocity (V_b, 0, 0) and a
+hydrostatic density, and only that velocity moves them (the integrator gives them no SPH
+rates), while they act on fluid and wall particles as ordinary neighbours. A buffer particle
+that crosses x_in becomes FLUID and keeps its velocity and density.
+
+Two ways to feed the column:
+- ``preload`` (the seed's way): the whole column, of length V_b t_end, is built at the start;
+  nothing is generated during the run.
+- ``recycle``: the column is only a few kernel supports long, and each time its tail has moved
+  dp downstream a new slice is put at the upstream end, in slots of particles that left through
+  the outflow (kind GONE). Memory then does not grow with simulated time.
+
+Outflow. Fluid past the outflow plane (point p_out, unit normal n_out pointing out of the
+domain) becomes GONE and is counted as outflow, not as a leak.
+
+Counters (cumulative): ``entered`` particles that crossed x_in, ``left_outflow`` particles removed
+at the outflow; with the simulation's ``lost_left_domain`` and ``lost_bad_density`` they close
+the fluid count exactly: fluid(t) = fluid(0) + entered - left_outflow - lost.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .simulation import NumericalFailure
+from .state import BUFFER, FLUID, GONE
+
+
+@njit(cache=True)
+def release_buffer(n, kind, x, x_in):
+    """Turn buffer particles at or past x_in into fluid; returns how many."""
+    released = 0
+    for i in range(n):
+        if kind[i] == BUFFER and x[i] >= x_in:
+            kind[i] = FLUID
+            released += 1
+    return released
+
+
+@njit(cache=True)
+def remove_outflow(n, kind, x, y, z, vx, vy, vz, px, py, pz, nx, ny, nz):
+    """Mark fluid with (r - p_out) . n_out > 0 as GONE; returns how many."""
+    removed = 0
+    for i in range(n):
+        if kind[i] != FLUID:
+            continue
+        if (x[i] - px) * nx + (y[i] - py) * ny + (z[i] - pz) * nz > 0.0:
+            kind[i] = GONE
+            vx[i] = 0.0
+            vy[i] = 0.0
+            vz[i] = 0.0
+            removed += 1
+    return removed
+
+
+@njit(cache=True)
+def place_slice(slots, template_y, template_z, template_rho, x_slice, velocity, velocity_z, mass_value,
+                x, y, z, vx, vy, vz, rho, mass, kind):
+    """Put one buffer slice at x_slice into the given GONE slots."""
+    for k in range(template_y.shape[0]):
+        i = slots[k]
+        x[i] = x_slice
+        y[i] = template_y[k]
+        z[i] = template_z[k]
+        vx[i] = velocity
+        vy[i] = 0.0
+        vz[i] = velocity_z
+        rho[i] = template_rho[k]
+        mass[i] = mass_value
+        kind[i] = BUFFER
+
+
+class BufferInflow:
+    """The buffer-zone inflow of seed section 1 as a post-step hook of :class:`Simulation`.
+
+    ``template_yz`` (m, shape (k, 2), z at the inflow section) and ``template_rho`` give one
+    slice of the column,
+    ``velocity`` is V_b [m/s], ``x_in`` the inflow section, ``x_tail`` the x of the most upstream
+    slice now in the state. In ``recycle`` mode a slice is added whenever the tail has moved dp.
+    """
+
+    def __init__(self, x_in: float, x_tail: float, template_yz: np.ndarray, template_rho: np.ndarray,
+                 velocity: float, dp: float, particle_mass: float, mode: str = "recycle",
+                 buffer_length: float = 0.0, slope: float = 0.0):
+        if mode not in ("recycle", "preload"):
+            raise ValueError(f"inflow mode = {mode!r} is out of range: allowed 'recycle' or 'preload'")
+        self.x_in = float(x_in)
+        self.x_tail = float(x_tail)
+        self.template_yz = np.ascontiguousarray(template_yz, dtype=np.float64)
+        self.template_rho = np.ascontiguousarray(template_rho, dtype=np.float64)
+        self.velocity = float(velocity)
+        self.dp = float(dp)
+        self.particle_mass = float(particle_mass)
+        self.mode = mode
+        self.buffer_length = float(buffer_length)  # recycle mode: length of the column [m]
+        self.slope = float(slope)  # a falling invert: the column moves along (1, 0, -slope)
+        self.entered = 0
+
+    def set_column(self, template_yz: np.ndarray, template_rho: np.ndarray, velocity: float, state) -> None:
+        """Change the column pattern (for slices generated from now on) and the speed of all of it."""
+        self.template_yz = np.ascontiguousarray(template_yz, dtype=np.float64)
+        self.template_rho = np.ascontiguousarray(template_rho, dtype=np.float64)
+        self.velocity = float(velocity)
+        n = state.n_total
+        buffer = np.flatnonzero(state.kind[:n] == BUFFER)
+        state.vx[buffer] = self.velocity
+        state.vz[buffer] = -self.slope * self.velocity
+
+    def __call__(self, sim, dt: float) -> None:
+        s = sim.state
+        n = s.n_total  # slots filled in this hook lie past n_active until the next sort
+        self.entered += release_buffer(n, s.kind, s.x, self.x_in)
+        self.x_tail += self.velocity * dt
+        if self.mode != "recycle":
+            return
+        k = len(self.template_yz)
+        while self.x_tail - self.dp >= self.x_in - self.buffer_length:
+            free = np.flatnonzero(s.kind[:n] == GONE)
+            if len(free) < k:  # a gap in the column would silently change the inflow
+                raise NumericalFailure(
+                    f"inflow particle pool exhausted at t = {sim.time:.4g} s: {len(free)} free slots, "
+                    f"{k} needed per slice (more fluid stays in the domain than the scene allowed for)")
+            self.x_tail -= self.dp
+            z_slice = self.template_yz[:, 1] + self.slope * (self.x_in - self.x_tail)
+            place_slice(free[:k], self.template_yz[:, 0], z_slice, self.template_rho,
+                        self.x_tail, self.velocity, -self.slope * self.velocity, self.particle_mass,
+                        s.x, s.y, s.z, s.vx, s.vy, s.vz, s.rho, s.mass, s.kind)
+
+
+class PlaneOutflow:
+    """Fluid past the plane through ``point`` with outward unit ``normal`` leaves the computation."""
+
+    def __init__(self, point, normal):
+        self.point = np.asarray(point, dtype=np.float64)
+        normal = np.asarray(normal, dtype=np.float64)
+        self.normal = normal / math.sqrt(float(normal @ normal))
+        self.left_outflow = 0
+
+    def __call__(self, sim, dt: float) -> None:
+        s = sim.state
+        p, q = self.point, self.normal
+        self.left_outflow += remove_outflow(s.n_active, s.kind, s.x, s.y, s.z, s.vx, s.vy, s.vz,
+                                            p[0], p[1], p[2], q[0], q[1], q[2])
