@@ -1,7 +1,5 @@
-"""``sphflow`` command line: ``check`` (verification scenes) and ``bench`` (speed and memory).
-
-``run``, ``sweep``, ``report`` and ``pipeline`` arrive with the pipe-bend scene and the study
-runner; until then they are not offered.
+"""``sphflow`` command line: ``run`` (one scene file), ``check`` (verification scenes) and
+``bench`` (speed and memory); ``sweep`` and ``report`` when the study and report packages load.
 """
 
 from __future__ import annotations
@@ -10,7 +8,7 @@ import argparse
 import sys
 from pathlib import Path
 
-CHECKS = ("dam_break", "hydrostatic")
+CHECKS = ("dam_break", "hydrostatic", "inflow_2d")
 
 
 def _check(args) -> int:
@@ -19,6 +17,21 @@ def _check(args) -> int:
     if args.divisions < 4:
         raise ValueError(f"--divisions = {args.divisions} is out of range: allowed >= 4")
     out = Path(args.out) / args.case
+    if args.case == "inflow_2d":
+        from . import verification_inflow as vi
+
+        dp = args.dp
+        results = [vi.run_inflow_2d(off, dp=dp) for off in (1.0, 1.5, 2.0)]
+        paths = vi.plot_inflow(results, out) + [vi.save_snapshot(r, out) for r in results]
+        print(f"2D inflow test (seed Fig. 5), dp = {dp} m, column 0.05 m at 2 m/s:")
+        for r in results:
+            depths = ", ".join(f"{d:.4f}" for d in r.mean_depths)
+            print(f"  delta_z = {r.offset_dp:g} dp: {r.mean_bouncing:6.1f} particles bouncing (v_z > "
+                  f"{vi.BOUNCE_SPEED_SHARE:g} V); depth at 1/4, 1/2, 3/4 of the channel {depths} m; "
+                  f"{r.wall_seconds:.0f} s")
+        for p in paths:
+            print(f"wrote {p}")
+        return 0
     if args.case == "dam_break":
         result = verification.run_dam_break(divisions=args.divisions, alpha=args.alpha)
         paths = verification.write_dam_break_report(result, out)
@@ -37,6 +50,38 @@ def _check(args) -> int:
     return 0
 
 
+def _run(args) -> int:
+    from .config import run_id
+    from .io.runfile import read_run_file
+    from .runner import run_one
+    from .scenefile import load_scene_file, parse_override
+
+    overrides = dict(parse_override(text) for text in args.set or [])
+    config = load_scene_file(args.scene_file, overrides)  # every error before any compute
+    rid = run_id(config)
+    out = Path(args.out)
+    path = out / f"{rid}.nc"
+    print(f"run {rid}: {config.scene.name} from {args.scene_file}, dp = {config.numerics.dp} m, "
+          f"alpha = {config.numerics.alpha}, t_end <= {config.time.t_end} s")
+    flow_class = run_one(config, path, out / f"{rid}.log", reference_profile=args.reference, progress=True)
+    ds = read_run_file(path)
+    fmt = lambda v, unit="": "-" if v != v else f"{v:.4g}{unit}"
+    rate = ds.attrs["particle_steps_per_second"]
+    print(f"class            {flow_class}")
+    if ds.attrs.get("failure_reason"):
+        print(f"reason           {ds.attrs['failure_reason']}")
+    print(f"beta             {fmt(float(ds['beta']), ' deg')}")
+    print(f"xi               {fmt(float(ds['xi']))}")
+    print(f"cv_rmse          {fmt(float(ds['cv_rmse']))}")
+    print(f"steady from      {fmt(float(ds['steady_from']), ' s')} (simulated {ds.attrs['simulated_time_s']:.3g} s)")
+    print(f"gauge depth      {fmt(float(ds['gauge_depth_mean']), ' m')} (h0 = {ds.attrs['h0']:.4g} m)")
+    print(f"discharge        {fmt(float(ds['discharge_mean']), ' m3/s')} (Q = {ds.attrs['prescribed_discharge']:.4g} m3/s)")
+    print(f"wall time        {ds.attrs['wall_time_s']:.1f} s, {ds.attrs['steps']} steps, "
+          f"{ds.attrs['particles']} particles, {rate:.3g} particle-steps/s")
+    print(f"wrote {path}")
+    return 0
+
+
 def _bench(args) -> int:
     from . import bench
 
@@ -48,12 +93,21 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sphflow", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
+    run = sub.add_parser("run", help="run one scene file and write its netCDF run file")
+    run.add_argument("scene_file", help="scene TOML file, e.g. studies/scenes/calibration_helical.toml")
+    run.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                     help="override a parameter, e.g. --set numerics.dp=0.01 (repeatable)")
+    run.add_argument("--out", default="results/runs", help="output folder (default: results/runs)")
+    run.add_argument("--reference", help="reference profile CSV (theta_deg,z_m or s_m,z_m) for CV(RMSE)")
+    run.set_defaults(func=_run)
+
     check = sub.add_parser("check", help="run a verification scene against its reference and write a picture")
     check.add_argument("case", choices=CHECKS)
     check.add_argument("--out", default="results/check", help="output folder (default: results/check)")
     check.add_argument("--divisions", type=int, default=20, help="dam break: dp = L / DIVISIONS (default 20)")
     check.add_argument("--alpha", type=float, default=0.1, help="dam break: artificial viscosity (default 0.1)")
     check.add_argument("--dims", type=int, default=2, choices=(2, 3), help="hydrostatic tank dimension")
+    check.add_argument("--dp", type=float, default=0.0025, help="inflow_2d: particle spacing [m] (seed: 0.001)")
     check.set_defaults(func=_check)
 
     bench = sub.add_parser("bench", help="fixed 3D benchmark: particle-steps/s, pair interactions/s, bytes/particle")
@@ -62,6 +116,13 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", help="also write the figures to this JSON file")
     bench.add_argument("--threads", type=int, help="numba threads (default: all cores)")
     bench.set_defaults(func=_bench)
+    for module in ("sphflow.study.cli", "sphflow.report.cli"):
+        try:
+            add = __import__(module, fromlist=["add_subcommand"]).add_subcommand
+        except ImportError as err:  # a layer that is not installed is not offered
+            print(f"sphflow: note: {module} unavailable ({err})", file=sys.stderr)
+            continue
+        add(sub)
     return parser
 
 

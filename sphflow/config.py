@@ -129,11 +129,22 @@ def _finite(name: str, value) -> None:
         raise ConfigError(f"{name} = {value!r} is out of range: allowed a finite number")
 
 
-def validate(config: RunConfig) -> RunConfig:
+#: Safety checks a caller may let pass on purpose (the stability study probes where the
+#: method breaks); the parameter must still be physically meaningful (c0 > 0).
+UNSAFE_CHECKS = ("fluid.sound_speed",)
+
+
+def validate(config: RunConfig, allow_unsafe=()) -> RunConfig:
     """Check every parameter; raise :class:`ConfigError` on the first bad one.
 
-    Returns the config unchanged so that calls can be chained.
+    ``allow_unsafe`` names safety checks from :data:`UNSAFE_CHECKS` to let pass; today only
+    ``"fluid.sound_speed"``, the rule c0 >= 10 x the expected flow speed. Returns the config
+    unchanged so that calls can be chained.
     """
+    unknown = [name for name in allow_unsafe if name not in UNSAFE_CHECKS]
+    if unknown:
+        raise ConfigError(f"allow_unsafe = {list(allow_unsafe)!r}: {', '.join(unknown)} is not a safety check "
+                          f"that may be let pass; allowed: {', '.join(UNSAFE_CHECKS)}")
     f, n, t = config.fluid, config.numerics, config.time
     for group, obj in (("fluid", f), ("numerics", n), ("time", t)):
         for fld in fields(obj):
@@ -176,7 +187,7 @@ def validate(config: RunConfig) -> RunConfig:
     scene = config.scene
     scene.validate(config)
     speed = scene.max_flow_speed(config)
-    if f.sound_speed < 10.0 * speed:
+    if f.sound_speed < 10.0 * speed and "fluid.sound_speed" not in allow_unsafe:
         raise ConfigError(
             f"fluid.sound_speed = {f.sound_speed!r} m/s is too low for scene {scene.name!r}: its expected "
             f"maximum flow speed is {speed:.3g} m/s and weak compressibility needs c0 >= 10 x that, "
@@ -298,6 +309,7 @@ __all__ = [
     "OutputConfig",
     "RunConfig",
     "validate",
+    "UNSAFE_CHECKS",
     "to_dict",
     "canonical_json",
     "run_id",

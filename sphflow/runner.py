@@ -41,6 +41,7 @@ class Recorder:
         "time", "surface_elevation", "crown_wetted", "gauge_depth", "inflow_discharge", "outflow_discharge",
         "specific_energy", "active_particles", "leaked_particles", "max_density_deviation")})
     failure: str = ""
+    initial_fluid: int = 0
 
     def __post_init__(self):
         info = self.setup.info
@@ -97,10 +98,8 @@ class Recorder:
         t = self.config.time
         if t.stop_when_steady and self.detector.steady_at is not None and sim.time >= t.min_time:
             return True
-        entered = max(self.setup.info["inflow"].entered + self._initial_fluid, 1)
+        entered = max(self.setup.info["inflow"].entered + self.initial_fluid, 1)
         return self.leaked(sim) > 0.05 * entered  # hopeless; classify() will call it unstable
-
-    _initial_fluid = 0
 
     def arrays(self) -> dict[str, np.ndarray]:
         out = {}
@@ -131,9 +130,14 @@ def _progress_printer(stream, t_end: float) -> Callable:
 
 
 def run_one(config: RunConfig, run_path, log_path=None, reference_profile=None,
-            progress: bool = False) -> str:
-    """Run ``config``, write its netCDF file at ``run_path``, return the flow class name."""
-    validate(config)
+            progress: bool = False, allow_unsafe=()) -> str:
+    """Run ``config``, write its netCDF file at ``run_path``, return the flow class name.
+
+    ``allow_unsafe`` lets named safety checks of :func:`sphflow.config.validate` pass (the
+    stability study's too-low speed of sound); it is recorded in the run file. The summary is
+    appended to ``log_path`` so that the record of earlier attempts survives a retry.
+    """
+    validate(config, allow_unsafe=allow_unsafe)
     run_path = Path(run_path)
     reference = read_reference_profile(reference_profile) if reference_profile else None
     started = _time.perf_counter()
@@ -141,8 +145,7 @@ def run_one(config: RunConfig, run_path, log_path=None, reference_profile=None,
     if "probe" not in setup.info:
         raise ValueError(f"scene {config.scene.name!r} has no section probes; run_one needs a conduit scene "
                          f"(pipe_bend or straight_pipe)")
-    recorder = Recorder(config, setup)
-    recorder._initial_fluid = sim.state.count(FLUID)
+    recorder = Recorder(config, setup, initial_fluid=sim.state.count(FLUID))
     show = _progress_printer(sys.stderr, config.time.t_end) if progress else None
     snapshots = _snapshot_writer(config, run_path, sim) if config.output.vtk_snapshots else None
 
@@ -163,10 +166,12 @@ def run_one(config: RunConfig, run_path, log_path=None, reference_profile=None,
         print(file=sys.stderr)
     wall = _time.perf_counter() - started
     ds, summary = _results_dataset(config, setup, sim, recorder, failure, reference, reference_profile, wall)
+    ds.attrs["allow_unsafe"] = json.dumps(list(allow_unsafe))
     write_run_file(ds, run_path)
     if log_path is not None:
         Path(log_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(log_path).write_text(json.dumps(summary, indent=2, default=str) + "\n")
+        with open(log_path, "a") as log:
+            log.write(json.dumps(summary, indent=2, default=str) + "\n")
     return FLOW_CLASSES[summary["flow_class"]]
 
 
@@ -177,7 +182,7 @@ def _results_dataset(config, setup, sim, recorder, failure, reference, reference
     steady = recorder.detector.steady_slice()
     window = steady if steady is not None else slice(max(0, n_samples - 2 * recorder.window), n_samples)
     dp, D = config.numerics.dp, info["diameter"]
-    entered = info["inflow"].entered + recorder._initial_fluid
+    entered = info["inflow"].entered + recorder.initial_fluid
     leaked = int(arrays["leaked_particles"][-1]) if n_samples else 0
     flow_class, beta, evidence = classify(
         window=window, theta_deg=recorder.theta, section_kind=recorder.kinds,

@@ -1,0 +1,179 @@
+"""CV(RMSE) of the inner-wall surface profile (seed Eq. 13), and which profile it is against.
+
+The seed compares the SPH inner-wall elevation at 8 bend cross-sections with the measured
+one::
+
+    CV(RMSE) = sqrt( sum_i (z_i - z_ref,i)^2 / n ) / ( sum_i z_ref,i / n ),   n = 8
+
+Here ``n`` is the number of ``bend`` sections in the run file (8 in the seed's layout).
+
+The reference, per case (same h0/D and Fr0):
+
+* **measurement** when a run file's ``reference`` attribute says so (contains "measure"):
+  the stored ``cv_rmse`` is used; where it is NaN and ``reference_profile`` names a
+  ``theta_deg,z_m`` CSV, CV(RMSE) is computed against that CSV interpolated by theta;
+* otherwise **the finest run** of the case (smallest ``numerics.dp``; among equals the
+  smallest ``numerics.alpha``): runs with a NaN stored ``cv_rmse`` get CV(RMSE) of their
+  steady ``mean_surface_elevation`` against the finest run's profile, interpolated by theta.
+  The finest run itself scores 0 by construction. A case with a single resolution has no
+  reference and stays missing.
+
+Unstable runs (flow class 3) get no CV(RMSE) and never serve as the reference: their
+profiles are not results. This reads stored profiles only; nothing is simulated or
+re-diagnosed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from .collect import Study
+from .profiles import bend_profile, read_reference_profile, reference_profile_path
+
+
+def cv_rmse(z: np.ndarray, z_ref: np.ndarray) -> float:
+    """Seed Eq. 13 over the n paired sections; NaN if any pair is missing or the mean is 0."""
+    z, z_ref = np.asarray(z, dtype=float), np.asarray(z_ref, dtype=float)
+    if z.size == 0 or z.shape != z_ref.shape or not (np.isfinite(z).all() and np.isfinite(z_ref).all()):
+        return math.nan
+    mean_ref = z_ref.mean()
+    if mean_ref == 0:
+        return math.nan
+    return float(np.sqrt(np.mean((z - z_ref) ** 2)) / mean_ref)
+
+
+def cv_rmse_against(theta: np.ndarray, z: np.ndarray, ref_theta: np.ndarray, ref_z: np.ndarray):
+    """(CV(RMSE), reason): the reference interpolated linearly by theta onto the run's sections."""
+    if theta.size == 0:
+        return math.nan, "run file has no bend sections with a steady mean profile"
+    ok = np.isfinite(ref_theta) & np.isfinite(ref_z)
+    if ok.sum() < 2:
+        return math.nan, "reference profile has fewer than 2 valid points"
+    z_ref = np.interp(theta, ref_theta[ok], ref_z[ok], left=np.nan, right=np.nan)
+    if not np.isfinite(z).all():
+        return math.nan, "run's steady mean profile is missing at some bend section (dry or never steady)"
+    if not np.isfinite(z_ref).all():
+        return math.nan, "reference profile does not cover every bend section's theta"
+    return cv_rmse(z, z_ref), ""
+
+
+@dataclass
+class Accuracy:
+    """CV(RMSE) per run of one study, where it came from, and the reference it is against."""
+
+    cv: pd.Series
+    source: pd.Series
+    reason: pd.Series
+    reference: dict = field(default_factory=dict)  # case -> caption text
+    reference_kind: dict = field(default_factory=dict)  # case -> "measurement" | "finest run" | "none"
+
+    def caption(self) -> str:
+        """'Reference profile: ...' naming every case's reference."""
+        parts = [f"{case}: {text}" if len(self.reference) > 1 else text for case, text in self.reference.items()]
+        return "Reference profile: " + ("; ".join(parts) if parts else "none") + "."
+
+
+def _says_measurement(value) -> bool:
+    return isinstance(value, str) and "measure" in value.lower()
+
+
+def finest_run(group: pd.DataFrame, datasets: dict) -> str | None:
+    """run_id of the finest complete run with a profile (smallest dp, then smallest alpha)."""
+    cand = group[(group["status"] == "complete") & (group["flow_class"] != 3) & group["run_id"].isin(list(datasets))]
+    if "numerics.dp" not in cand or cand.empty:
+        return None
+    keep = [rid for rid in cand["run_id"] if np.isfinite(bend_profile(datasets[rid], "inner")[1]).any()]
+    cand = cand[cand["run_id"].isin(keep)]
+    if cand.empty:
+        return None
+    sort = ["numerics.dp"] + (["numerics.alpha"] if "numerics.alpha" in cand else [])
+    return str(cand.sort_values(sort, kind="stable")["run_id"].iloc[0])
+
+
+def study_accuracy(study: Study) -> Accuracy:
+    """CV(RMSE) for every run of ``study`` following the module's reference rules."""
+    table = study.table
+    cv = table["cv_rmse"].astype(float).copy()
+    source = pd.Series(np.where(np.isfinite(cv), "stored", ""), index=table.index, dtype=object)
+    reason = pd.Series("", index=table.index, dtype=object)
+    unstable = table["flow_class"] == 3
+    cv[unstable] = math.nan  # an unstable run's profile says nothing about accuracy
+    source[unstable] = ""
+    reason[unstable] = "unstable run (flow class 3): its profile is not used"
+    acc = Accuracy(cv=cv, source=source, reason=reason)
+    for case, group in table.groupby("flow_case", sort=False):
+        if group["reference"].map(_says_measurement).any():
+            text = next(v for v in group["reference"] if _says_measurement(v))
+            acc.reference[case] = f"measurement ({text})" if text.strip().lower() != "measurement" else "measurement"
+            acc.reference_kind[case] = "measurement"
+            _fill_from_measurement(study, group, acc)
+            continue
+        if np.isfinite(cv[group.index][~unstable[group.index]]).all():
+            acc.reference[case] = "as stored in the run files (cv_rmse); the reference attribute does not say " \
+                                  "measurement"
+            acc.reference_kind[case] = "stored"
+            continue
+        _fill_from_finest(study, case, group, acc)
+    for rid in table.index:
+        if not np.isfinite(acc.cv[rid]) and not acc.reason[rid]:
+            acc.reason[rid] = "run not complete" if table.at[rid, "status"] != "complete" else "no reference"
+    return acc
+
+
+def _fill_from_measurement(study: Study, group: pd.DataFrame, acc: Accuracy) -> None:
+    for rid in group.index:
+        if np.isfinite(acc.cv[rid]) or acc.reason[rid]:
+            continue
+        ds = study.datasets.get(rid)
+        if ds is None:
+            acc.reason[rid] = "run not complete"
+            continue
+        path = reference_profile_path(ds, group.at[rid, "path"], study.folder)
+        if path is None:
+            acc.reason[rid] = "cv_rmse is not stored in the run file and no reference_profile CSV is named"
+            continue
+        ref = read_reference_profile(path)
+        if isinstance(ref, str):
+            acc.reason[rid] = ref
+            continue
+        value, why = cv_rmse_against(*bend_profile(ds, "inner"), *ref)
+        acc.cv[rid], acc.reason[rid] = value, why
+        acc.source[rid] = "computed vs measured profile CSV" if np.isfinite(value) else ""
+
+
+def _fill_from_finest(study: Study, case: str, group: pd.DataFrame, acc: Accuracy) -> None:
+    ref_id = finest_run(group, study.datasets)
+    dps = group.loc[group["status"] == "complete", "numerics.dp"].dropna().unique() \
+        if "numerics.dp" in group else []
+    if ref_id is None or len(dps) < 2:
+        acc.reference[case] = "none (no measurement, and the case was run at a single Δp0)"
+        acc.reference_kind[case] = "none"
+        for rid in group.index:
+            if not np.isfinite(acc.cv[rid]) and not acc.reason[rid]:
+                acc.reason[rid] = "no reference: no measurement and only one resolution of this case"
+        return
+    dp_mm = 1000 * float(group.at[ref_id, "numerics.dp"])
+    alpha = group.at[ref_id, "numerics.alpha"] if "numerics.alpha" in group else math.nan
+    alpha_txt = f", α = {float(alpha):g}" if np.isfinite(alpha) else ""
+    acc.reference[case] = f"the finest run (Δp0 = {dp_mm:g} mm{alpha_txt}, run {ref_id}); no measurement " \
+                          f"in the run files"
+    acc.reference_kind[case] = "finest run"
+    ref = bend_profile(study.datasets[ref_id], "inner")
+    for rid in group.index:
+        if np.isfinite(acc.cv[rid]) or acc.reason[rid]:
+            continue
+        ds = study.datasets.get(rid)
+        if ds is None:
+            acc.reason[rid] = "run not complete"
+            continue
+        value, why = cv_rmse_against(*bend_profile(ds, "inner"), *ref)
+        acc.cv[rid], acc.reason[rid] = value, why
+        if np.isfinite(value):
+            acc.source[rid] = "reference run (0 by construction)" if rid == ref_id else "computed vs finest run"
+
+
+__all__ = ["cv_rmse", "cv_rmse_against", "Accuracy", "finest_run", "study_accuracy"]

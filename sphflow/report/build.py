@@ -1,0 +1,322 @@
+"""Build the whole report from a results folder: figures, tables and report.html.
+
+``build_report(results_dir)`` reads netCDF files only (via :mod:`collect`) and never runs
+or re-diagnoses a simulation, so a report can be rebuilt anywhere the results are copied.
+``results_dir`` is one study folder (``study.nc`` + ``runs/``) or a parent of several; the
+output goes to ``<results_dir>/report/`` unless ``out_dir`` is given::
+
+    report/
+      report.html          self-contained page (figures embedded)
+      figures/*.png|svg    every figure in both formats
+      tables/*.csv|md|tex  every table in three formats
+"""
+
+from __future__ import annotations
+
+import math
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .. import __version__
+from ..limit_curves import BendGeometry, CurveFileError, default_curve_folder, load_curve
+from . import accuracy, cost_accuracy, inflow, onset_map, profiles, provenance, sensitivity, stability
+from .collect import (FROUDE_KEYS, H0_KEYS, Study, all_runs, bend_geometry_of, first_present, flow_class_name,
+                      load_results)
+from .figures import slug
+from .html import FigureBlock, Heading, Paragraph, Section, TableBlock, render_html
+from .tables import MISSING, Table, write_table
+
+PROFILES_PER_FIGURE = 12
+
+
+class _Output:
+    """Where figures and tables go; writes each table in its three formats on the way."""
+
+    def __init__(self, out_dir: Path):
+        self.root = out_dir
+        self.figures = out_dir / "figures"
+        self.tables = out_dir / "tables"
+
+    def table(self, table: Table) -> TableBlock:
+        return TableBlock(table, write_table(table, self.tables))
+
+
+def _num(value, spec: str = "g", missing: str = MISSING) -> str:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return missing
+    return format(v, spec) if math.isfinite(v) else missing
+
+
+def _prepare(studies: list[Study]) -> pd.DataFrame:
+    """All runs with the onset-map columns h0_over_D, fr0 and flow_class_name added."""
+    runs = all_runs(studies)
+    runs["h0_over_D"] = [float(first_present(r, H0_KEYS)) for r in runs.to_dict("records")]
+    runs["fr0"] = [float(first_present(r, FROUDE_KEYS)) for r in runs.to_dict("records")]
+    runs["flow_class_name"] = [flow_class_name(v) if s == "complete" else "no result"
+                               for v, s in zip(runs["flow_class"], runs["status"])]
+    return runs
+
+
+def _run_title(row, with_case: bool = True) -> str:
+    parts = [str(row.get("case", ""))] if with_case else []
+    alpha, dp = row.get("numerics.alpha"), row.get("numerics.dp")
+    if _num(alpha) != MISSING:
+        parts.append(f"α = {_num(alpha)}")
+    if _num(dp) != MISSING:
+        parts.append(f"Δp0 = {_num(1000 * float(dp))} mm")
+    return ", ".join(p for p in parts if p) + f"\n{flow_class_name(row.get('flow_class'))} · {row.get('run_id')}"
+
+
+def _geometries(rows: pd.DataFrame) -> list[BendGeometry]:
+    found = set()
+    for rec in rows.to_dict("records"):
+        geom = bend_geometry_of(rec)
+        if geom:
+            found.add(tuple(round(v, 9) for v in geom))
+    return [BendGeometry(*g) for g in sorted(found)]
+
+
+# --------------------------------------------------------------------------- sections
+
+
+def _summary(studies: list[Study], runs: pd.DataFrame) -> Section:
+    sec = Section("Summary")
+    for s in studies:
+        t = s.table
+        complete = int((t["status"] == "complete").sum())
+        classes = t.loc[t["status"] == "complete", "flow_class"].map(flow_class_name).value_counts()
+        cls_text = ", ".join(f"{n} {name}" for name, n in classes.items()) or "no complete run"
+        swept = ", ".join(s.swept) or "nothing (a single setting)"
+        sec.blocks.append(Paragraph(f"Study {s.name} ({s.folder}): {len(t)} runs, {complete} complete "
+                                    f"({cls_text}); swept: {swept}."))
+        for note in s.notes:
+            sec.blocks.append(Paragraph(f"{s.name}: {note}", "warn"))
+    sec.blocks.append(Paragraph("Flow classes: no turning (the outer-wall wave stays below the crown), helical "
+                                "(the wave reaches the crown and the flow rolls over), choking (the section "
+                                "fills), unstable (the run finished but the stability detectors flagged it)."))
+    return sec
+
+
+def _load_curves(folder: Path) -> tuple[list, list[str]]:
+    if not folder.is_dir():
+        return [], [f"Limit-curve folder {folder} does not exist: no limit curves are drawn."]
+    curves, problems = [], []
+    for path in sorted(folder.glob("*.toml")):
+        try:
+            curves.append(load_curve(path))
+        except CurveFileError as err:
+            problems.append(f"Limit curve not loaded: {err}")
+    return curves, problems
+
+
+def _onset(studies: list[Study], runs: pd.DataFrame, curves, curve_problems, out: _Output) -> Section:
+    sec = Section("Helical-onset map")
+    onset_studies = [s.name for s in studies if {"scene.h0_over_D", "scene.froude"} & set(s.swept)]
+    rows = runs[runs["study"].isin(onset_studies)] if onset_studies else runs
+    rows = rows[np.isfinite(rows["h0_over_D"]) & np.isfinite(rows["fr0"])]
+    which = (f"runs of the studies sweeping h0/D or Fr0 ({', '.join(onset_studies)})" if onset_studies
+             else "all runs (no study sweeps h0/D or Fr0)")
+    for p in curve_problems:
+        sec.blocks.append(Paragraph(p, "warn"))
+    if rows.empty:
+        sec.blocks.append(Paragraph("No run states h0/D and Fr0 (scene.h0_over_D, scene.froude): no onset map."))
+        return sec
+    numerics = sorted({f"α = {_num(a)}, Δp0 = {_num(1000 * float(d))} mm"
+                       for a, d in zip(rows.get("numerics.alpha", [math.nan] * len(rows)),
+                                       rows.get("numerics.dp", [math.nan] * len(rows)))
+                       if _num(a) != MISSING and _num(d) != MISSING}) or ["not recorded"]
+    caption = (f"Flow type over (h0/D, Fr0), as seed Fig. 14, for {which}; numerics: {'; '.join(numerics)}. "
+               "SPH onset boundary: for each h0/D, the midpoint between the highest no-turning Fr0 and the "
+               "lowest helical Fr0, drawn only where both exist.")
+    geometries = _geometries(rows)
+    saved, notes, table = onset_map.onset_map_figure(rows, curves, geometries, out.figures, caption)
+    sec.blocks.append(FigureBlock(saved))
+    for note in notes:
+        cls = "warn" if "not drawn" in note else "note"
+        sec.blocks.append(Paragraph(note, cls))
+    sec.blocks.append(out.table(table))
+    sec.blocks.append(Heading("Limit curves"))
+    for c in curves:
+        state = "drawn" if c.has_data else "NOT DRAWN: its data is not filled in yet"
+        doi = f", doi:{c.doi}" if c.doi else ""
+        sec.blocks.append(Paragraph(f"{c.name} [{c.kind}, {c.path.name}] — {state}. {c.citation}{doi} "
+                                    f"Notes: {c.notes}"))
+    return sec
+
+
+def _sensitivity(studies: list[Study], accs: dict, out: _Output) -> Section:
+    sec = Section("Sensitivity to α and Δp0")
+    sec.blocks.append(Paragraph("As seed Tables 1-2 and Figs 9-12: one parameter varied, the others at the "
+                                "study's base value. The reference profile of CV(RMSE) is named in each caption: "
+                                "the measurement when the run files say so, otherwise the finest run."))
+    any_axis = False
+    for s in studies:
+        for axis in sensitivity.sensitivity_axes(s):
+            any_axis = True
+            sec.blocks.append(Heading(f"{s.name}: {sensitivity.AXES[axis]['symbol']}"))
+            sec.blocks.append(out.table(sensitivity.sensitivity_table(s, axis, accs[s.name])))
+            for quantity in ("beta", "xi"):
+                sec.blocks.append(FigureBlock(sensitivity.sensitivity_figure(s, axis, quantity, out.figures)))
+    if not any_axis:
+        sec.blocks.append(Paragraph("No study sweeps numerics.alpha or numerics.dp: no sensitivity tables."))
+    return sec
+
+
+def _cost(studies: list[Study], accs: dict, out: _Output) -> Section:
+    sec = Section("Speed vs accuracy")
+    drawn = False
+    for s in studies:
+        axes = cost_accuracy.numerics_axes(s)
+        if not axes:
+            continue
+        err = cost_accuracy.error_measure(s, accs[s.name])
+        if err is None:
+            sec.blocks.append(Paragraph(f"{s.name}: no error measure (no CV(RMSE) and not the calibration case "
+                                        "with a measured β), so no speed-vs-accuracy chart.", "warn"))
+            continue
+        for axis in axes:
+            drawn = True
+            sec.blocks.append(FigureBlock(cost_accuracy.cost_accuracy_figure(s, axis, err, out.figures)))
+            sec.blocks.append(out.table(cost_accuracy.cost_accuracy_table(s, axis, err)))
+    if not drawn and not sec.blocks:
+        sec.blocks.append(Paragraph("No study sweeps a resolution or numerics parameter: no chart."))
+    return sec
+
+
+def _stability(runs: pd.DataFrame, out: _Output) -> Section:
+    sec = Section("Stability map")
+    sec.blocks.append(FigureBlock(stability.stability_figure(runs, out.figures)))
+    sec.blocks.append(out.table(stability.stability_table(runs)))
+    return sec
+
+
+def _profiles(studies: list[Study], out: _Output) -> Section:
+    sec = Section("Surface profiles along the bend")
+    sec.blocks.append(Paragraph("As seed Fig. 8: steady-window mean surface elevation above the invert at the "
+                                "inner and outer wall of each bend section vs θ; the measured inner-wall profile "
+                                "is drawn as a line where a run file names one (attribute reference_profile)."))
+    for s in studies:
+        items = []
+        cases = set(s.table.loc[list(s.datasets), "flow_case"]) if s.datasets else set()
+        shared = next(iter(cases)) if len(cases) == 1 else ""
+        without = []
+        for rid, ds in s.datasets.items():
+            if not np.isfinite(profiles.bend_profile(ds, "inner")[1]).any() and \
+                    not np.isfinite(profiles.bend_profile(ds, "outer")[1]).any():
+                without.append(rid)  # no bend sections, or never steady: nothing to draw
+                continue
+            row = s.table.loc[rid].to_dict()
+            item = {"ds": ds, "title": _run_title(row, with_case=not shared), "beta": float(row.get("beta", math.nan))}
+            geom = bend_geometry_of(row)
+            if geom:
+                item["D"] = geom[0]
+            ref_path = profiles.reference_profile_path(ds, row["path"], s.folder)
+            if ref_path is not None:
+                ref = profiles.read_reference_profile(ref_path)
+                if isinstance(ref, str):
+                    sec.blocks.append(Paragraph(f"{s.name}/{rid}: {ref}", "warn"))
+                else:
+                    item["reference"] = ref
+            items.append(item)
+        if without:
+            sec.blocks.append(Paragraph(f"{s.name}: no steady mean profile on the bend (no bend sections, or no "
+                                        f"steady window found) for {len(without)} run(s): {', '.join(without)}.",
+                                        "note"))
+        if not items:
+            if not s.datasets:
+                sec.blocks.append(Paragraph(f"{s.name}: no complete run file, no profiles."))
+            continue
+        for k in range(0, len(items), PROFILES_PER_FIGURE):
+            chunk = items[k:k + PROFILES_PER_FIGURE]
+            part = f"_{k // PROFILES_PER_FIGURE + 1}" if len(items) > PROFILES_PER_FIGURE else ""
+            caption = (f"{s.name}: inner (circles) and outer (triangles) wall surface elevation along the bend"
+                       f"{' (part ' + part[1:] + ')' if part else ''}; dashed: pipe crown z = D; dotted: β.")
+            stem = f"{slug(s.name)}_profiles{part}"
+            title = f"{s.name}: {shared}" if shared else s.name
+            sec.blocks.append(FigureBlock(profiles.profile_figure(chunk, out.figures, stem, caption, title)))
+    return sec
+
+
+def _snapshot_groups(results_dir: Path, studies: list[Study], out_root: Path) -> list[tuple[str, list[Path]]]:
+    """Inflow snapshots per study, then per folder outside any study (e.g. ``check/inflow_2d``
+    written by ``sphflow check inflow_2d``), skipping the report's own output folder."""
+    groups = [(s.name, s.snapshots) for s in studies if s.snapshots]
+    inside = {p.resolve() for _, paths in groups for p in paths}
+    loose: dict[Path, list[Path]] = {}
+    for p in sorted(results_dir.rglob("inflow_snapshot*.npz")):
+        if p.resolve() in inside or out_root.resolve() in p.resolve().parents:
+            continue
+        loose.setdefault(p.parent, []).append(p)
+    for folder, paths in loose.items():
+        name = folder.relative_to(results_dir).as_posix() if folder != results_dir else results_dir.name
+        groups.append((name, paths))
+    return groups
+
+
+def _inflow(results_dir: Path, studies: list[Study], out: _Output) -> Section:
+    sec = Section("2D inflow test")
+    groups = _snapshot_groups(results_dir, studies, out.root)
+    for name, paths in groups:
+        caption = (f"{name}: particles near the buffer zone coloured by kind (fluid, wall, buffer) for each "
+                   "buffer-zone offset δz (columns) and time (rows), as seed Fig. 5.")
+        saved, problems = inflow.inflow_figure(paths, out.figures, f"{slug(name)}_inflow", caption)
+        sec.blocks.append(FigureBlock(saved))
+        for p in problems:
+            sec.blocks.append(Paragraph(p, "warn"))
+    if not groups:
+        sec.blocks.append(Paragraph("No inflow_snapshot*.npz file in the results: the 2D inflow test (seed Fig. 5) "
+                                    "is not shown."))
+    return sec
+
+
+def _provenance(runs: pd.DataFrame, out: _Output) -> Section:
+    sec = Section("Provenance")
+    sec.blocks.append(Paragraph(f"Built by sphflow {__version__} on "
+                                f"{datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} from netCDF files "
+                                "alone; no simulation was run to make this report."))
+    for line in provenance.versions_summary(runs):
+        sec.blocks.append(Paragraph(line, "note"))
+    total = runs["wall_time_s"].sum(min_count=1)
+    sec.blocks.append(Paragraph(f"Total wall time of the runs: {_num(total, '.1f')} s."))
+    sec.blocks.append(out.table(provenance.provenance_table(runs)))
+    sec.blocks.append(out.table(provenance.versions_table(runs)))
+    return sec
+
+
+def build_report(results_dir: str | Path, out_dir: str | Path | None = None,
+                 curves_dir: str | Path | None = None) -> Path:
+    """Regenerate every figure, table and report.html from ``results_dir``; returns the page's path.
+
+    ``curves_dir`` defaults to the repository's ``studies/curves``. Raises
+    :class:`~sphflow.report.collect.ResultsError` naming the folder when there is nothing to read.
+    """
+    results_dir = Path(results_dir)
+    studies = load_results(results_dir)
+    out = _Output(Path(out_dir) if out_dir is not None else results_dir / "report")
+    out.root.mkdir(parents=True, exist_ok=True)
+    runs = _prepare(studies)
+    accs = {s.name: accuracy.study_accuracy(s) for s in studies}
+    curves, curve_problems = _load_curves(Path(curves_dir) if curves_dir else default_curve_folder())
+    sections = [
+        _summary(studies, runs),
+        _onset(studies, runs, curves, curve_problems, out),
+        _sensitivity(studies, accs, out),
+        _cost(studies, accs, out),
+        _stability(runs, out),
+        _profiles(studies, out),
+        _inflow(results_dir, studies, out),
+        _provenance(runs, out),
+    ]
+    title = "sphflow report: " + ", ".join(s.name for s in studies)
+    intro = [Paragraph(f"Results folder: {results_dir}. Supercritical flow in a circular pipe bend, SPH "
+                       "(reference: the seed paper, Figs 5, 8-14 and Tables 1-2)."),
+             Paragraph(f"Missing values are shown as {MISSING}; each table's notes say why.", "note")]
+    return render_html(title, intro, sections, out.root / "report.html")
+
+
+__all__ = ["build_report"]

@@ -1,0 +1,55 @@
+"""The ``report`` subcommand: ``sphflow report RESULTS_DIR [--out DIR] [--curves DIR]``.
+
+The lead wires it into ``sphflow/cli.py`` with ``add_subcommand(subparsers)``; the handler
+returns an exit code (0 ok, 2 when the results folder is missing, empty or unreadable, or a
+limit-curve folder given with --curves does not exist).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _report(args) -> int:
+    from .build import build_report
+    from .collect import ResultsError
+
+    if args.curves is not None and not Path(args.curves).is_dir():
+        print(f"sphflow report: error: {args.curves}: limit-curve folder does not exist", file=sys.stderr)
+        return 2
+    try:
+        page = build_report(args.results_dir, args.out, args.curves)
+    except ResultsError as err:
+        print(f"sphflow report: error: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {page}")
+    print(f"figures in {page.parent / 'figures'}, tables in {page.parent / 'tables'}")
+    return 0
+
+
+def add_subcommand(subparsers) -> argparse.ArgumentParser:
+    """Register ``report`` on an ``argparse`` subparsers object; returns the new parser."""
+    parser = subparsers.add_parser(
+        "report", help="regenerate figures, tables and report.html from a results folder (netCDF only)",
+        description="Regenerate every figure (PNG + SVG), table (CSV, Markdown, LaTeX) and a self-contained "
+                    "report.html from results/<study>/ (study.nc + runs/*.nc) or a folder of such studies. "
+                    "Never runs a simulation.")
+    parser.add_argument("results_dir", metavar="RESULTS_DIR", help="a study folder or a parent of study folders")
+    parser.add_argument("--out", default=None, help="output folder (default: RESULTS_DIR/report)")
+    parser.add_argument("--curves", default=None, help="limit-curve folder (default: studies/curves)")
+    parser.set_defaults(func=_report)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry point (``python -m sphflow.report.cli RESULTS_DIR``)."""
+    parser = argparse.ArgumentParser(prog="sphflow")
+    add_subcommand(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["report", *(sys.argv[1:] if argv is None else argv)])
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,136 @@
+"""Surface profiles along the bend (seed Fig. 8): inner- and outer-wall mean elevation vs theta.
+
+The profile is read from the run file's steady-window mean ``mean_surface_elevation``
+(section, side) on the sections whose ``section_kind`` is ``bend``, ordered by ``theta``.
+A measured reference profile is drawn when the run file's ``reference_profile`` attribute
+names a CSV with columns ``theta_deg,z_m`` (a relative path is taken relative to the run
+file's folder, then to the study folder).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+from .figures import SavedFigure, new_figure, save_figure
+
+
+def bend_profile(ds: xr.Dataset, side: str = "inner") -> tuple[np.ndarray, np.ndarray]:
+    """(theta [degree], z [m]) of the steady mean surface elevation on one wall of the bend.
+
+    Sections outside the bend (``section_kind`` other than ``bend`` or NaN theta) are left
+    out; dry sections stay NaN. Empty arrays when the run file has no mean profile.
+    """
+    if "mean_surface_elevation" not in ds or "theta" not in ds:
+        return np.array([]), np.array([])
+    theta = np.asarray(ds["theta"].values, dtype=float)
+    kind = np.asarray(ds["section_kind"].values).astype(str) if "section_kind" in ds.variables else \
+        np.where(np.isfinite(theta), "bend", "other")
+    z = np.asarray(ds["mean_surface_elevation"].sel(side=side).values, dtype=float)
+    keep = (kind == "bend") & np.isfinite(theta)
+    order = np.argsort(theta[keep], kind="stable")
+    return theta[keep][order], z[keep][order]
+
+
+def reference_profile_path(ds: xr.Dataset, run_path: str | Path, study_folder: Path) -> Path | None:
+    """The CSV named by the ``reference_profile`` attribute, resolved; None when absent."""
+    name = str(ds.attrs.get("reference_profile", "") or "").strip()
+    if not name:
+        return None
+    candidate = Path(name)
+    if candidate.is_absolute():
+        return candidate
+    for base in (Path(run_path).parent, study_folder):
+        if (base / candidate).exists():
+            return base / candidate
+    return Path(run_path).parent / candidate
+
+
+def read_reference_profile(path: Path) -> tuple[np.ndarray, np.ndarray] | str:
+    """(theta [degree], z [m]) from a ``theta_deg,z_m`` CSV, or a string saying what is wrong."""
+    if not path.exists():
+        return f"reference profile {path} does not exist"
+    try:
+        frame = pd.read_csv(path)
+    except Exception as err:  # noqa: BLE001 - reported to the reader, not raised
+        return f"reference profile {path} cannot be read ({err})"
+    missing = [c for c in ("theta_deg", "z_m") if c not in frame]
+    if missing:
+        return f"reference profile {path} lacks column(s) {', '.join(missing)} (need theta_deg,z_m)"
+    frame = frame.sort_values("theta_deg")
+    return frame["theta_deg"].to_numpy(float), frame["z_m"].to_numpy(float)
+
+
+def plot_profile(ax, ds: xr.Dataset, title: str, reference=None, diameter: float = math.nan,
+                 beta: float = math.nan) -> bool:
+    """Draw one run's inner and outer wall profiles on ``ax``; False when there is nothing to draw.
+
+    ``reference`` is an optional (theta, z) pair drawn as a line (the seed's style: measured
+    inner-wall profile as a line, SPH as markers). The pipe crown (z = D) and the run's beta
+    are marked when known.
+    """
+    theta_in, z_in = bend_profile(ds, "inner")
+    theta_out, z_out = bend_profile(ds, "outer")
+    drawn = False
+    if np.isfinite(z_in).any():
+        ax.plot(theta_in, z_in, "o", ms=4, color="#0072B2", label="SPH inner wall")
+        drawn = True
+    if np.isfinite(z_out).any():
+        ax.plot(theta_out, z_out, "^", ms=4, color="#D55E00", label="SPH outer wall")
+        drawn = True
+    if reference is not None:
+        ax.plot(reference[0], reference[1], "-", color="#333333", lw=1.5, label="measured inner wall")
+    if math.isfinite(diameter):
+        ax.axhline(diameter, color="#777777", lw=0.8, ls="--", label="pipe crown (z = D)")
+    if math.isfinite(beta):
+        ax.axvline(beta, color="#009E73", lw=0.8, ls=":", label=f"β = {beta:.1f}°")
+    if not drawn:
+        ax.text(0.5, 0.5, "no steady mean profile\n(no steady window found)", ha="center", va="center",
+                transform=ax.transAxes, color="#777777")
+    ax.set_title(title, fontsize=8)
+    ax.set_xlabel("θ from bend start [°]")
+    ax.set_ylabel("z above invert [m]")
+    ax.grid(alpha=0.3)
+    return drawn
+
+
+def profile_figure(runs: list[dict], folder: Path, stem: str, caption: str, title: str = "") -> SavedFigure:
+    """One panel per run, in the layout of seed Fig. 8(b)-(i) (at most 4 columns).
+
+    ``runs`` are dicts with keys ``ds``, ``title`` and optionally ``reference``, ``D``, ``beta``;
+    ``title`` goes above all panels (e.g. the case they share).
+    """
+    n = max(len(runs), 1)
+    cols = min(4, n)
+    rows = math.ceil(n / cols)
+    fig, axes = new_figure(3.4 * cols, 2.9 * rows + 0.4, nrows=rows, ncols=cols, squeeze=False, sharey=True)
+    for ax, run in zip(axes.flat, runs):
+        plot_profile(ax, run["ds"], run["title"], run.get("reference"), run.get("D", math.nan),
+                     run.get("beta", math.nan))
+    for ax in list(axes.flat)[len(runs):]:
+        ax.set_visible(False)
+    for k, ax in enumerate(axes.flat):  # label the outer panels only: x where no panel sits below
+        if k + cols < len(runs):
+            ax.set_xlabel("")
+        if k % cols:
+            ax.set_ylabel("")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    handles, labels = {}, []
+    for ax in axes.flat:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            key = lab.split(" = ")[0]
+            if key not in handles:
+                handles[key] = h
+                labels.append(lab if not lab.startswith("β") else "β (wave reaches crown)")
+    fig.legend(list(handles.values()), labels, loc="outside lower center", ncols=min(len(labels), 5),
+               fontsize=8)
+    return save_figure(fig, folder, stem, caption)
+
+
+__all__ = ["bend_profile", "reference_profile_path", "read_reference_profile", "plot_profile",
+           "profile_figure"]

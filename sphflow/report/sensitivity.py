@@ -1,0 +1,171 @@
+"""Sensitivity to artificial viscosity α and particle spacing Δp0 (seed Tables 1-2, Figs 9-12).
+
+The seed varies one parameter at a time around the calibrated setting (α = 0,
+Δp0 = 4.5 mm). A study may sweep either or both; for each swept axis the runs used are those
+whose other swept parameters sit at their base value (the study's base configuration when
+that value was run, else the most common value), so that a full α × Δp0 grid reduces to the
+seed's two one-at-a-time tables.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .accuracy import Accuracy
+from .collect import Study, flow_class_name
+from .figures import MEASURED_BETA_DEG, SavedFigure, is_calibration_case, new_figure, save_figure, slug
+from .tables import Column, Table
+
+AXES = {
+    "numerics.alpha": {"symbol": "α", "label": "artificial viscosity α [-]", "scale": 1.0, "unit": "",
+                       "stem": "alpha", "latex": r"$\alpha$"},
+    "numerics.dp": {"symbol": "Δp0", "label": "initial particle spacing Δp0 [mm]", "scale": 1000.0,
+                    "unit": " mm", "stem": "dp", "latex": r"$\Delta p_0$ [mm]"},
+}
+
+
+def sensitivity_axes(study: Study) -> list[str]:
+    """The seed's sensitivity axes that this study sweeps."""
+    return [axis for axis in AXES if axis in study.swept]
+
+
+def base_value(study: Study, param: str):
+    """The value of ``param`` the other axes are held at (see the module docstring)."""
+    values = study.table[param].dropna() if param in study.table else pd.Series(dtype=float)
+    if values.empty:
+        return math.nan
+    base = study.base.get(param)
+    if base is not None and same_value(values, base).any():
+        return values[same_value(values, base)].iloc[0]
+    return values.mode().iloc[0]
+
+
+def same_value(series: pd.Series, value) -> pd.Series:
+    """Element-wise equality, to 1e-9 relative for numbers (values pass through JSON and netCDF)."""
+    try:
+        return pd.Series(np.isclose(series.astype(float), float(value), rtol=1e-9, atol=0.0), index=series.index)
+    except (TypeError, ValueError):
+        return series.astype(str) == str(value)
+
+
+def one_at_a_time(study: Study, axis: str) -> pd.DataFrame:
+    """Rows of ``study`` varying only ``axis`` (others at base), sorted by ``axis``."""
+    table = study.table
+    mask = pd.Series(True, index=table.index)
+    for other in study.swept:
+        if other != axis and other in table:
+            mask &= same_value(table[other], base_value(study, other))
+    return table[mask & table[axis].notna()].sort_values(axis, kind="stable")
+
+
+#: Readable names of other parameters a study may hold fixed while one axis varies.
+OTHER_LABELS = {"numerics.shepard_every": ("Shepard every", " steps"), "numerics.courant": ("Courant", ""),
+                "fluid.sound_speed": ("c0", " m/s"), "scene.buffer_offset_dp": ("δz/Δp0", ""),
+                "scene.h0_over_D": ("h0/D", ""), "scene.froude": ("Fr0", "")}
+
+
+def parameter_text(param: str, value) -> str:
+    """'α = 0.01', 'Δp0 = 4.5 mm', 'Shepard every = 35 steps', or 'param = value'."""
+    if param in AXES:
+        spec = AXES[param]
+        return f"{spec['symbol']} = {float(value) * spec['scale']:g}{spec['unit']}"
+    name, unit = OTHER_LABELS.get(param, (param, ""))
+    text = f"{value:g}" if isinstance(value, (int, float, np.number)) else str(value)
+    return f"{name} = {text}{unit}"
+
+
+def _fixed_text(study: Study, axis: str) -> str:
+    return ", ".join(parameter_text(other, base_value(study, other)) for other in study.swept if other != axis)
+
+
+def sensitivity_table(study: Study, axis: str, acc: Accuracy) -> Table:
+    """CV(RMSE) [%], β and ξ per value of ``axis`` (seed Table 1 for α, Table 2 for Δp0)."""
+    spec = AXES[axis]
+    key = spec["stem"] + ("_mm" if spec["unit"] else "")  # CSV column: alpha or dp_mm
+    rows = []
+    for rid, row in one_at_a_time(study, axis).iterrows():
+        cv = acc.cv.get(rid, math.nan)
+        rows.append({
+            key: row[axis] * spec["scale"], "cv_rmse_percent": 100 * cv if np.isfinite(cv) else math.nan,
+            "cv_source": acc.source.get(rid, "") or acc.reason.get(rid, ""),
+            "beta_deg": row["beta"], "xi": row["xi"], "flow_class": flow_class_name(row["flow_class"]),
+            "run_id": rid,
+        })
+    seed_table = "Table 1" if axis == "numerics.alpha" else "Table 2"
+    fixed = _fixed_text(study, axis)
+    caption = (f"{study.name}: CV(RMSE) of the inner-wall surface elevation over the bend sections per "
+               f"{spec['symbol']}{' (' + fixed + ')' if fixed else ''}, as seed {seed_table}. "
+               f"{acc.caption()}")
+    columns = [
+        Column(key, f"{spec['symbol']}{' [mm]' if spec['unit'] else ''}", spec["latex"], "g"),
+        Column("cv_rmse_percent", "CV(RMSE) [%]", r"CV(RMSE) [\%]", ".1f"),
+        Column("beta_deg", "β [°]", r"$\beta$ [$^\circ$]", ".1f"),
+        Column("xi", "ξ [-]", r"$\xi$ [-]", ".3f"),
+        Column("flow_class", "flow class", "flow class"),
+        Column("cv_source", "CV(RMSE) source / why missing", "CV(RMSE) source", empty=""),
+        Column("run_id", "run_id", "run\\_id"),
+    ]
+    notes = ["CV(RMSE) = sqrt(Σ (z_i − z_ref,i)² / n) / (Σ z_ref,i / n) over the n bend sections (seed Eq. 13, "
+             "n = 8 in the seed)."]
+    if any(not np.isfinite(r["beta_deg"]) for r in rows):
+        notes.append("β – : the outer-wall wave never reached the crown in that run (no β stored in the run file).")
+    if any(not np.isfinite(r["xi"]) for r in rows):
+        notes.append("ξ – : no bend loss coefficient stored (no steady window, or the run was unstable).")
+    return Table(name=f"{slug(study.name)}_cv_rmse_vs_{spec['stem']}", caption=caption, columns=columns,
+                 rows=rows, notes=notes)
+
+
+def _calibration(study: Study, rows: pd.DataFrame) -> bool:
+    h = rows["scene.h0_over_D"] if "scene.h0_over_D" in rows else pd.Series(dtype=float)
+    f = rows["scene.froude"] if "scene.froude" in rows else pd.Series(dtype=float)
+    return len(h) > 0 and all(is_calibration_case(a, b) for a, b in zip(h, f))
+
+
+def sensitivity_figure(study: Study, axis: str, quantity: str, folder: Path) -> SavedFigure:
+    """β or ξ against α or Δp0 (seed Figs 9-12); β figures carry the measured 22.5° line when
+    the runs are the seed's calibration case (h0/D = 0.6, Fr0 = 2.28)."""
+    spec = AXES[axis]
+    rows = one_at_a_time(study, axis)
+    x = rows[axis].to_numpy(float) * spec["scale"]
+    y = rows[quantity].to_numpy(float)
+    fig, ax = new_figure(5.6, 3.8)
+    ok = np.isfinite(y)
+    ax.plot(x[ok], y[ok], "o-", color="#0072B2", label="SPH")
+    if (~ok).any():  # runs without a value: open markers on the top edge, so the sweep stays visible
+        ax.plot(x[~ok], np.full((~ok).sum(), 0.97), "v", mfc="none", color="#777777", ms=8,
+                transform=ax.get_xaxis_transform(), clip_on=False,
+                label="no β (wave never reached the crown)" if quantity == "beta" else "no value stored")
+    ax.margins(x=0.08)
+    missing = [f"{v:g}" for v, good in zip(x, ok) if not good]
+    name = {"beta": "invert angle β [°]", "xi": "bend loss coefficient ξ [-]"}[quantity]
+    seed_fig = {("numerics.alpha", "beta"): 9, ("numerics.dp", "beta"): 10, ("numerics.alpha", "xi"): 11,
+                ("numerics.dp", "xi"): 12}[(axis, quantity)]
+    caption = f"{study.name}: {name.split(' [')[0]} vs {spec['symbol']} (as seed Fig. {seed_fig})."
+    if quantity == "beta":
+        if _calibration(study, rows):
+            ax.axhline(MEASURED_BETA_DEG, color="#D55E00", ls="--", label=f"measured β = {MEASURED_BETA_DEG}°")
+            caption += (f" Dashed: measured β = {MEASURED_BETA_DEG}° of the calibration experiment "
+                        "(seed Fig. 7).")
+        else:
+            caption += " No measured β is drawn: these runs are not the seed's calibration case."
+    if missing:
+        caption += (f" No value (▽ on the top edge): {spec['symbol']} = {', '.join(missing)}"
+                    f"{' — the wave never reached the crown' if quantity == 'beta' else ''}.")
+    if not ok.any():
+        ax.text(0.5, 0.5, "no finite values", ha="center", va="center", transform=ax.transAxes)
+    fixed = _fixed_text(study, axis)
+    ax.set_title(f"{study.name}{' (' + fixed + ')' if fixed else ''}", fontsize=9)
+    ax.set_xlabel(spec["label"])
+    ax.set_ylabel(name)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    stem = f"{slug(study.name)}_{quantity}_vs_{spec['stem']}"
+    return save_figure(fig, folder, stem, caption)
+
+
+__all__ = ["AXES", "sensitivity_axes", "base_value", "one_at_a_time", "sensitivity_table", "sensitivity_figure",
+           "parameter_text"]

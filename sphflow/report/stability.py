@@ -1,0 +1,148 @@
+"""Stability map: which numerical settings ran stable, which failed, and why.
+
+The seed notes that with α = 0 the Shepard filter is needed for a stable run (sec. 4) and
+picks Courant 0.3, c0 ≈ 30 m/s and δz = 2Δp0 (secs 1, 3). This module lays every run of
+every study out over those five settings, read from the run's ``parameters`` JSON:
+``numerics.alpha``, ``numerics.shepard_every``, ``numerics.courant``,
+``fluid.sound_speed`` and ``scene.buffer_offset_dp``.
+
+Outcome per run: **stable** (complete, flow class 0-2), **unstable** (flow class 3: the run
+finished but the stability detectors flagged it) or **failed** (no complete run file:
+crashed, missing or unreadable). ``failure_reason`` says why.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .figures import SavedFigure, new_figure, save_figure
+from .tables import Column, Table
+
+PARAMETERS = {
+    "numerics.alpha": ("α", r"$\alpha$", ""),
+    "numerics.shepard_every": ("Shepard every [steps]", r"Shepard every [steps]", " steps"),
+    "numerics.courant": ("Courant", "Courant", ""),
+    "fluid.sound_speed": ("c0 [m/s]", r"$c_0$ [m/s]", " m/s"),
+    "scene.buffer_offset_dp": ("δz/Δp0", r"$\delta z/\Delta p_0$", ""),
+}
+"""dotted parameter -> (header, LaTeX header, unit suffix for sentences)."""
+OUTCOMES = ("stable", "unstable", "failed")
+OUTCOME_STYLE = {"stable": {"color": "#009E73", "hatch": ""},
+                 "unstable": {"color": "#000000", "hatch": "//"},
+                 "failed": {"color": "#D55E00", "hatch": ".."}}
+
+
+def outcome(row) -> str:
+    """'stable', 'unstable' or 'failed' for one run row (see the module docstring)."""
+    if row.get("status") != "complete":
+        return "failed"
+    fc = row.get("flow_class")
+    if fc is not None and not (isinstance(fc, float) and math.isnan(fc)) and int(fc) == 3:
+        return "unstable"
+    return "stable"
+
+
+def _key(value) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    return f"{value:g}" if isinstance(value, (int, float)) else str(value)
+
+
+def combinations(runs: pd.DataFrame) -> pd.DataFrame:
+    """One row per distinct setting of :data:`PARAMETERS`: counts per outcome and the reasons."""
+    frame = runs.copy()
+    for p in PARAMETERS:
+        if p not in frame:
+            frame[p] = math.nan
+    frame["outcome"] = [outcome(r) for r in frame.to_dict("records")]
+    keys = frame[list(PARAMETERS)].apply(lambda col: col.map(_key))
+    frame["_combo"] = keys.apply(lambda r: json.dumps(list(r)), axis=1)
+    out = []
+    for combo, group in frame.groupby("_combo", sort=False):
+        rec = dict(zip(PARAMETERS, json.loads(combo)))
+        for name in OUTCOMES:
+            rec[name] = int((group["outcome"] == name).sum())
+        rec["runs"] = len(group)
+        reasons = sorted({r for r in group["failure_reason"].fillna("") if r})
+        rec["reasons"] = "; ".join(reasons)
+        out.append(rec)
+    return pd.DataFrame(out)
+
+
+def stability_table(runs: pd.DataFrame) -> Table:
+    combos = combinations(runs)
+    columns = [Column(p, label, latex) for p, (label, latex, _) in PARAMETERS.items()]
+    columns += [Column("runs", "runs"), Column("stable", "stable"), Column("unstable", "unstable"),
+                Column("failed", "failed"), Column("reasons", "failure reason(s)", empty="")]
+    rows = [{k: (v if v != "–" else None) for k, v in rec.items()} for rec in combos.to_dict("records")]
+    return Table(name="stability", caption="Stability of every run by numerical setting (all studies). "
+                 "stable: complete with flow class 0-2; unstable: flow class 3; failed: no complete run file.",
+                 columns=columns, rows=rows,
+                 notes=["A – in a parameter column means the run's parameters JSON does not hold it."]
+                 if any(r[p] is None for r in rows for p in PARAMETERS) else [])
+
+
+def _setting_text(p: str, value: str) -> str:
+    label, _, unit = PARAMETERS[p]
+    return f"{label.split(' [')[0]} = {value}{unit if value != '–' else ''}"
+
+
+def reference_setting(combos: pd.DataFrame) -> dict:
+    """The setting most runs share (the baseline the others deviate from)."""
+    best = combos.loc[combos["runs"].idxmax()]
+    return {p: best[p] for p in PARAMETERS}
+
+
+def setting_labels(combos: pd.DataFrame, reference: dict) -> list[str]:
+    """Each setting named by how it differs from the reference ('baseline' for the reference)."""
+    labels = []
+    for rec in combos.to_dict("records"):
+        diff = [_setting_text(p, rec[p]) for p in PARAMETERS if rec[p] != reference[p]]
+        labels.append(", ".join(diff) if diff else "baseline")
+    return labels
+
+
+def stability_figure(runs: pd.DataFrame, folder: Path) -> SavedFigure:
+    """One horizontal bar per numerical setting, split by outcome (runs stable / unstable / failed).
+
+    Settings are named by what differs from the most common one (the baseline, spelled out in
+    the caption), which reads well for the seed-style "one safeguard at a time" studies and for
+    grids alike. Outcomes differ in colour and hatching, so the chart survives grey-scale print.
+    """
+    combos = combinations(runs)
+    reference = reference_setting(combos)
+    labels = setting_labels(combos, reference)
+    order = np.argsort([0 if lab == "baseline" else 1 for lab in labels], kind="stable")
+    combos, labels = combos.iloc[order].reset_index(drop=True), [labels[i] for i in order]
+    fig, ax = new_figure(7.2, 1.3 + 0.42 * len(combos))
+    y = np.arange(len(combos))[::-1]
+    left = np.zeros(len(combos))
+    for name in OUTCOMES:
+        counts = combos[name].to_numpy(float)
+        style = OUTCOME_STYLE[name]
+        ax.barh(y, counts, left=left, color=style["color"], hatch=style["hatch"], edgecolor="white",
+                label=name, height=0.65)
+        for yi, li, ci in zip(y, left, counts):
+            if ci:
+                ax.text(li + ci / 2, yi, f"{int(ci)}", ha="center", va="center", fontsize=8, color="white",
+                        fontweight="bold", bbox={"boxstyle": "round,pad=0.15", "fc": style["color"], "ec": "none"})
+        left += counts
+    ax.set_yticks(y, labels, fontsize=8)
+    ax.set_xlabel("runs")
+    ax.xaxis.get_major_locator().set_params(integer=True)
+    ax.grid(alpha=0.3, axis="x")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    baseline = ", ".join(_setting_text(p, reference[p]) for p in PARAMETERS)
+    caption = (f"Stability map (all studies): runs per numerical setting by outcome (green stable, black unstable, "
+               f"orange failed). Baseline: {baseline}; other bars name what differs from it. Failure reasons are "
+               "in the table below.")
+    return save_figure(fig, folder, "stability_map", caption)
+
+
+__all__ = ["PARAMETERS", "OUTCOMES", "outcome", "combinations", "reference_setting", "setting_labels",
+           "stability_table", "stability_figure"]

@@ -1,0 +1,135 @@
+"""``sphflow sweep STUDY.toml``: run a study from the command line.
+
+The lead's ``sphflow/cli.py`` wires :func:`add_subcommand` into the ``sphflow`` parser;
+``python -m sphflow.study sweep STUDY.toml`` works on its own too. Exit status: 0 when every
+run is complete, 1 when a run failed for infrastructure reasons (its log says why), 2 for a
+bad study file or bad options (nothing was computed), 130 after Ctrl-C (complete runs are
+kept; the same command finishes the rest).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+DESCRIPTION = """Run every run of a study that is not complete yet, drive its onset searches, and
+aggregate the results into OUT/<study>/study.nc. Runs are content-addressed
+(OUT/<study>/runs/<run_id>.nc): complete ones are skipped, missing or corrupt ones are run,
+and nothing complete is overwritten without --force."""
+
+
+def add_subcommand(subparsers) -> argparse.ArgumentParser:
+    """Add ``sweep`` to an argparse subparsers object (``parser.add_subparsers()``)."""
+    p = subparsers.add_parser("sweep", help="run a study's missing runs and aggregate them into study.nc",
+                              description=DESCRIPTION)
+    p.add_argument("study", help="study file, e.g. studies/quick.toml")
+    p.add_argument("--executor", choices=("serial", "dask"), default="dask",
+                   help="where runs execute: dask (default; a local cluster of processes unless --scheduler) "
+                        "or serial (this process, one run at a time)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="connect to an existing dask scheduler (e.g. tcp://10.0.0.5:8786) instead of starting one")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="local cluster: worker processes (default: cores / threads per worker)")
+    p.add_argument("--threads-per-worker", type=int, metavar="N",
+                   help="local cluster: numba threads per worker (default: cores / workers, or 1)")
+    p.add_argument("--dashboard-address", default="127.0.0.1:8787", metavar="ADDRESS",
+                   help="local cluster: dashboard address (default 127.0.0.1:8787, this machine only; "
+                        "'off' for none; needs bokeh)")
+    p.add_argument("--match", action="append", metavar="GLOB",
+                   help="only runs whose case label matches (repeatable), e.g. 'grid/h0_over_D=0.6*' or 'onset/*'")
+    p.add_argument("--force", action="store_true", help="re-run complete runs too (they are replaced atomically)")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="re-run complete runs whose flow class is unstable (3)")
+    p.add_argument("--dry-run", action="store_true", help="list what would run and why; compute nothing")
+    p.add_argument("--out", default="results", metavar="DIR", help="results folder (default: results)")
+    p.add_argument("--retries", type=int, metavar="N",
+                   help="re-tries of a run after an infrastructure failure (default: the study's, 2)")
+    p.add_argument("--run-function", metavar="MODULE:FUNCTION",
+                   help="call this instead of sphflow.runner:run_one (same signature; for tests and other solvers)")
+    p.set_defaults(func=run_sweep_command)
+    return p
+
+
+def _check_options(args) -> None:
+    if args.executor == "serial" and args.scheduler:
+        raise ValueError("--scheduler needs --executor dask")
+    if args.executor == "serial" or args.scheduler:
+        for name in ("workers", "threads_per_worker"):
+            if getattr(args, name) is not None:
+                where = "--executor serial" if args.executor == "serial" else "--scheduler"
+                raise ValueError(f"--{name.replace('_', '-')} sizes the local dask cluster; it has no meaning with {where}")
+    if args.retries is not None and args.retries < 0:
+        raise ValueError(f"--retries = {args.retries} is out of range: allowed >= 0")
+
+
+def make_executor(args, run_function, retries: int):
+    """The executor the options ask for (a local dask cluster starts here)."""
+    from .executors import DaskExecutor, SerialExecutor
+
+    if args.executor == "serial":
+        return SerialExecutor(run_function, retries=retries)
+    return DaskExecutor(scheduler=args.scheduler, workers=args.workers, threads_per_worker=args.threads_per_worker,
+                        dashboard_address=args.dashboard_address, retries=retries, run_function=run_function)
+
+
+def run_sweep_command(args) -> int:
+    from .executors import load_run_function, local_cluster_shape
+    from .progress import Progress
+    from .spec import load_study
+    from .sweep import plan_lines, summary_lines, sweep
+
+    _check_options(args)
+    if args.executor == "dask" and not args.scheduler:
+        local_cluster_shape(args.workers, args.threads_per_worker)  # range errors before anything starts
+    study = load_study(Path(args.study))
+    run_function = load_run_function(args.run_function) if args.run_function else None
+    retries = study.retries if args.retries is None else args.retries
+    common = dict(out=args.out, match=args.match, force=args.force, retry_failed=args.retry_failed)
+    if args.dry_run:
+        result = sweep(study, dry_run=True, progress=Progress(study.name, stream=_Null()), **common)
+        print(f"{study.name}: {study.title} ({study.path})")
+        for line in plan_lines(result):
+            print(line)
+        return 0
+    try:
+        with make_executor(args, run_function, retries) as executor:
+            print(f"{study.name}: {study.title}; {executor.describe()}", flush=True)
+            result = sweep(study, executor=executor, **common)
+    except KeyboardInterrupt:
+        print(f"{study.name}: interrupted; rerun the same command to finish", file=sys.stderr)
+        return 130
+    for line in summary_lines(result):
+        print(line)
+    return result.exit_code
+
+
+class _Null:
+    """A stream that swallows the progress line of a dry run."""
+
+    def write(self, text: str) -> int:
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+    def isatty(self) -> bool:
+        return False
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m sphflow.study", description=__doc__.splitlines()[0])
+    add_subcommand(parser.add_subparsers(dest="command", required=True))
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as err:  # StudyError and option errors: a clear message, no traceback
+        print(f"sphflow: error: {err}", file=sys.stderr)
+        return 2
+
+
+__all__ = ["add_subcommand", "run_sweep_command", "make_executor", "build_parser", "main"]

@@ -1,0 +1,522 @@
+"""Study files: one TOML file that says which runs a study is made of, read like a methods section.
+
+A study starts from one scene file, applies study-wide changes, and then lists its runs as
+grids (cartesian products), explicit cases and, optionally, an adaptive onset search. Every
+run is a :class:`RunSpec` whose identity is :func:`sphflow.config.run_id` of its resolved
+configuration, so names and the order of the file never change which results are reused.
+
+Format
+------
+::
+
+    [study]
+    name = "sensitivity_alpha"          # folder name under results/ (default: the file's stem)
+    title = "Sensitivity of the calibration case to artificial viscosity"
+    description = "Why the study exists and what it compares (free text)."
+    scene = "scenes/calibration_helical.toml"   # base scene file, relative to this file
+    allow_unsafe = []                    # opt-in to named safety checks, see below
+    retries = 2                          # re-tries of a run after an infrastructure failure
+
+    # Study-wide changes to the base scene: the same tables as a scene file
+    # ([scene], [fluid], [numerics], [time]); [output] is decided by the sweep.
+    [numerics]
+    dp = 0.0045
+
+    # A grid: the cartesian product of every listed parameter (last one varies fastest).
+    # Keys are SECTION.KEY paths, values non-empty lists. [grid] for one grid, [[grid]] for
+    # several; ``name`` prefixes the case labels (default "grid", or "grid1", "grid2", ...).
+    [[grid]]
+    name = "alpha"
+    numerics.alpha = [0.0, 0.01, 0.1, 0.2]
+
+    # Explicit cases: a name and the parameters that differ. ``scene_file`` starts the case
+    # from another scene file (study-wide changes still apply on top of it).
+    [[case]]
+    name = "no_shepard"
+    numerics.shepard_every = 0
+
+    # Adaptive onset search (see sphflow.study.onset): for each h0/D, bracket and bisect Fr0
+    # between no_turning and helical. Needs a pipe-bend scene (fields h0_over_D, froude,
+    # diameter, bend_radius, deflection_deg).
+    [onset]
+    name = "onset"              # prefix of the probes' case labels
+    h0_over_D = [0.3, 0.4, 0.5, 0.6, 0.7, 0.8]
+    tolerance = 0.05            # stop when the bracket is this narrow in Fr0
+    max_runs = 10               # probes per h0/D at most
+    bracket_half_width = 0.4    # first bracket: screening estimate +- this
+    widen_factor = 2.0          # how much a bracket that missed the onset grows
+    froude_min = 1.1            # probes stay within [froude_min, froude_max]
+    froude_max = 4.0
+
+The first bracket of every h0/D is validated when the file is read; a later probe (a widened
+bracket) is validated when the search reaches it, and one that is not a valid run (for
+example too fast for the speed of sound) ends that h0/D's search with the reason.
+
+Case labels are ``GRIDNAME/key=value,key=value`` for grid runs (the last part of each
+parameter path), the ``name`` for cases and ``ONSETNAME/h0_over_D=...,froude=...`` for onset
+probes; ``sphflow sweep --match`` selects on them.
+
+Changes are applied in this order: scene file, study-wide tables, then the grid's or case's
+own values. Every run is validated with :func:`sphflow.config.validate` when the file is
+read, before any compute; errors name the file, the table or case, the key and the problem.
+Two runs with the same run_id (the same physics under two names) are an error naming both.
+The same run in two studies is computed once: a sweep copies it from the other study's folder
+(sphflow.study.resume).
+
+Unsafe probes
+-------------
+Validation rejects configurations that are known to be numerically unsafe, such as a speed
+of sound below ten times the expected flow speed. A stability study needs exactly those runs,
+so ``allow_unsafe = ["fluid.sound_speed"]`` (in [study], a [[grid]] or a [[case]]) lets the
+named check pass for those runs only; every other check still applies. The list travels with
+the run to the run function (keyword ``allow_unsafe``), which must accept it; it is not part
+of the run's identity. See :func:`check_config`.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import inspect
+import itertools
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+from ..config import ConfigError, RunConfig, run_id, validate, with_overrides
+from ..scenefile import load_scene_file
+from .onset import OnsetSettings, searches_for
+
+#: Tables that may change run parameters (same names as in a scene file).
+PARAMETER_SECTIONS = ("scene", "fluid", "numerics", "time")
+#: Safety checks this package can let pass on its own when validate() has no allow_unsafe hook.
+UNSAFE_FALLBACKS = ("fluid.sound_speed",)
+
+_STUDY_KEYS = {
+    "name": "a folder name of letters, digits, '_', '-' or '.'",
+    "title": "a string",
+    "description": "a string",
+    "scene": "a string (path of a scene file relative to the study file)",
+    "allow_unsafe": "a list of parameter names",
+    "retries": "an integer >= 0",
+}
+_TOP_TABLES = ("study", *PARAMETER_SECTIONS, "grid", "case", "onset")
+_NAME_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+class StudyError(ConfigError):
+    """A study file is wrong; the message names the file, the key and the problem."""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a study: its label, its validated configuration and its content address."""
+
+    label: str
+    config: RunConfig
+    run_id: str
+    params: dict = field(default_factory=dict)
+    """The parameters this run sets on top of the base (dotted path -> value)."""
+    allow_unsafe: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Study:
+    """A study file, read and validated: its runs and, optionally, its onset search."""
+
+    name: str
+    path: Path
+    title: str
+    description: str
+    base: RunConfig
+    """The base scene with the study-wide changes: what onset probes start from."""
+    runs: tuple[RunSpec, ...]
+    axes: tuple[str, ...]
+    """Swept parameters in the order the file names them (the study file's coordinates)."""
+    onset: OnsetSettings | None = None
+    allow_unsafe: tuple[str, ...] = ()
+    retries: int = 2
+
+    def onset_probe(self, h0_over_D: float, froude: float) -> RunSpec:
+        """The run that measures the flow class at one (h0/D, Fr0) point of the onset search."""
+        values = {"scene.h0_over_D": h0_over_D, "scene.froude": froude}
+        label = f"{self.onset.name}/{_label_part(values)}"
+        return _make_spec(self.path, label, self.base, values, self.allow_unsafe)
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def load_study(path: str | Path) -> Study:
+    """Read, expand and validate a study file; raise :class:`StudyError` naming what is wrong."""
+    path = Path(path)
+    data = _read_toml(path)
+    _reject_unknown(path, "the file", data, _TOP_TABLES)
+    head = _study_table(path, data.get("study", {}))
+    name = head.get("name", path.stem)
+    if not _NAME_RE.match(name):
+        raise StudyError(f"{path}: the study name {name!r} (from [study] name or the file name) is not allowed: "
+                         f"expected {_STUDY_KEYS['name']}")
+    overrides = _section_overrides(path, data)
+    base = _apply(path, "study-wide tables", _load_scene(path, _scene_path(path, head["scene"], "[study] scene")),
+                  overrides)
+    unsafe = tuple(head.get("allow_unsafe", ()))
+    runs, axes = _expand_runs(path, data, base, overrides, unsafe)
+    onset = _onset_settings(path, data["onset"]) if "onset" in data else None
+    if onset is not None:
+        _check_onset_scene(path, base, onset, unsafe)
+        _add_axis(axes, "scene.h0_over_D")
+        _add_axis(axes, "scene.froude")
+    if not runs and onset is None:
+        raise StudyError(f"{path}: the study has no runs: add a [grid], a [[case]] or an [onset] table")
+    _reject_duplicates(path, runs)
+    return Study(name=name, path=path, title=head.get("title", name), description=head.get("description", ""),
+                 base=base, runs=tuple(runs), axes=tuple(axes), onset=onset, allow_unsafe=unsafe,
+                 retries=head.get("retries", 2))
+
+
+def _expand_runs(path: Path, data: Mapping, base: RunConfig, overrides: Mapping, unsafe) -> tuple[list, list]:
+    """Grids and cases, in the order the file names them, as runs; and the parameters they set."""
+    runs: list[RunSpec] = []
+    axes: list[str] = []
+    for table in (k for k in data if k in ("grid", "case")):
+        if table == "grid":
+            for grid_name, grid in _grids(path, data["grid"]):
+                for key in grid["axes"]:
+                    _add_axis(axes, key)
+                runs.extend(_expand_grid(path, base, grid_name, grid, unsafe))
+            continue
+        for case in _cases(path, data["case"]):
+            for key in case["values"]:
+                _add_axis(axes, key)
+            case_base = base
+            if "scene_file" in case:
+                case_file = _scene_path(path, case["scene_file"], f"[[case]] {case['name']!r} scene_file")
+                case_base = _apply(path, "study-wide tables", _load_scene(path, case_file), overrides)
+            runs.append(_make_spec(path, case["name"], case_base, case["values"], unsafe + case["allow_unsafe"]))
+    return runs, axes
+
+
+def select_runs(runs, patterns: list[str] | None) -> list:
+    """Runs whose label matches any of the glob patterns (all runs when there are none)."""
+    if not patterns:
+        return list(runs)
+    return [r for r in runs if any(fnmatch.fnmatchcase(r.label, p) for p in patterns)]
+
+
+def check_config(config: RunConfig, allow_unsafe=()) -> RunConfig:
+    """:func:`sphflow.config.validate`, letting the named safety checks pass when asked to.
+
+    If ``validate`` accepts ``allow_unsafe=`` (the hook asked of sphflow.config), it decides.
+    Otherwise the one check known here, ``fluid.sound_speed`` (c0 >= 10 x the flow speed), is
+    let pass by validating a copy with a sound speed that satisfies it: every other check
+    still runs on the real values.
+    """
+    allow_unsafe = tuple(allow_unsafe)
+    if not allow_unsafe:
+        return validate(config)
+    if "allow_unsafe" in inspect.signature(validate).parameters:
+        return validate(config, allow_unsafe=allow_unsafe)
+    unknown = [name for name in allow_unsafe if name not in UNSAFE_FALLBACKS]
+    if unknown:
+        raise ConfigError(f"allow_unsafe = {list(allow_unsafe)!r}: {', '.join(unknown)} cannot be let pass "
+                          f"by this sphflow.config.validate; allowed: {', '.join(UNSAFE_FALLBACKS)}")
+    try:
+        return validate(config)
+    except ConfigError as err:
+        refusal = err
+    c0 = config.fluid.sound_speed
+    if isinstance(c0, bool) or not isinstance(c0, (int, float)) or not (c0 > 0 and math.isfinite(c0)):
+        raise refusal
+    try:
+        speed = float(config.scene.max_flow_speed(config))
+    except Exception:
+        raise refusal from None
+    safe = replace(config, fluid=replace(config.fluid, sound_speed=max(c0, 10.0 * speed)))
+    validate(safe)  # anything still wrong is not the sound-speed rule: it is reported
+    return config
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise StudyError(f"study file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as err:
+        raise StudyError(f"{path}: not valid TOML: {err}") from None
+
+
+def _reject_unknown(path: Path, where: str, table: Mapping, known) -> None:
+    unknown = [k for k in table if k not in known]
+    if unknown:
+        raise StudyError(f"{path}: {where}: unknown key {unknown[0]!r}; known keys: {', '.join(known)}")
+
+
+def _study_table(path: Path, table) -> dict:
+    if not isinstance(table, Mapping):
+        raise StudyError(f"{path}: [study] must be a table")
+    _reject_unknown(path, "[study]", table, _STUDY_KEYS)
+    if "scene" not in table:
+        raise StudyError(f"{path}: [study] scene is missing: the base scene file, e.g. "
+                         f"scene = \"scenes/calibration_helical.toml\"")
+    for key in ("name", "title", "description", "scene"):
+        if key in table and not isinstance(table[key], str):
+            raise StudyError(f"{path}: [study] {key} = {table[key]!r} has the wrong type: expected {_STUDY_KEYS[key]}")
+    _allow_unsafe(path, "[study]", table)
+    retries = table.get("retries", 2)
+    if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+        raise StudyError(f"{path}: [study] retries = {retries!r} is out of range: expected {_STUDY_KEYS['retries']}")
+    return dict(table)
+
+
+def _allow_unsafe(path: Path, where: str, table: Mapping) -> tuple[str, ...]:
+    value = table.get("allow_unsafe", [])
+    if not isinstance(value, list) or not all(isinstance(v, str) and "." in v for v in value):
+        raise StudyError(f"{path}: {where} allow_unsafe = {value!r} has the wrong type: "
+                         f"expected a list of SECTION.KEY names, e.g. [\"fluid.sound_speed\"]")
+    return tuple(value)
+
+
+def _scene_path(path: Path, value, where: str) -> Path:
+    if not isinstance(value, str):
+        raise StudyError(f"{path}: {where} = {value!r} has the wrong type: expected a path string")
+    scene = (path.parent / value)
+    if not scene.is_file():
+        raise StudyError(f"{path}: {where} = {value!r}: no such scene file ({scene})")
+    return scene
+
+
+def _load_scene(path: Path, scene: Path) -> RunConfig:
+    """The scene file as a configuration; validation waits until every change is applied."""
+    try:
+        return load_scene_file(scene, check=False)
+    except ConfigError as err:
+        raise StudyError(f"{path}: {err}") from None
+
+
+def _flatten(table: Mapping, prefix: str) -> dict[str, Any]:
+    """{"numerics": {"dp": 1}} -> {"numerics.dp": 1}; TOML dotted keys arrive nested."""
+    flat = {}
+    for key, value in table.items():
+        dotted = f"{prefix}.{key}" if prefix else str(key)
+        if isinstance(value, Mapping):
+            flat.update(_flatten(value, dotted))
+        else:
+            flat[dotted] = value
+    return flat
+
+
+def _section_overrides(path: Path, data: Mapping) -> dict[str, Any]:
+    flat = {}
+    for section in PARAMETER_SECTIONS:
+        table = data.get(section, {})
+        if not isinstance(table, Mapping):
+            raise StudyError(f"{path}: [{section}] must be a table of study-wide changes")
+        flat.update(_flatten(table, section))
+    if "scene.name" in flat:
+        raise StudyError(f"{path}: [scene] name: the scene is chosen by the scene file in [study] scene; "
+                         f"it cannot be changed here")
+    return flat
+
+
+def _parameter_values(path: Path, where: str, table: Mapping, reserved) -> dict[str, Any]:
+    """The SECTION.KEY entries of a grid or case table, checked for their section."""
+    values = _flatten({k: v for k, v in table.items() if k not in reserved}, "")
+    for key in values:
+        section = key.partition(".")[0]
+        if section not in PARAMETER_SECTIONS or "." not in key:
+            raise StudyError(f"{path}: {where}: unknown key {key!r}; expected {', '.join(sorted(reserved))} or "
+                             f"SECTION.KEY with SECTION one of {', '.join(PARAMETER_SECTIONS)}")
+        if key == "scene.name":
+            raise StudyError(f"{path}: {where}: scene.name cannot be swept; use scene_file in a [[case]]")
+    return values
+
+
+def _as_list(path: Path, kind: str, value) -> list:
+    if value is None:
+        return []
+    if isinstance(value, Mapping):
+        return [value]
+    if isinstance(value, list) and all(isinstance(v, Mapping) for v in value):
+        return value
+    raise StudyError(f"{path}: [{kind}] must be a table or an array of tables ([[{kind}]])")
+
+
+def _grids(path: Path, value):
+    tables = _as_list(path, "grid", value)
+    for i, table in enumerate(tables, start=1):
+        default = "grid" if len(tables) == 1 else f"grid{i}"
+        name = table.get("name", default)
+        where = f"[grid {name!r}]"
+        if not isinstance(name, str) or not name:
+            raise StudyError(f"{path}: [grid] number {i}: name = {name!r} has the wrong type: expected a string")
+        axes = _parameter_values(path, where, table, ("name", "allow_unsafe"))
+        if not axes:
+            raise StudyError(f"{path}: {where} has no axes: give SECTION.KEY = [values, ...]")
+        for key, values in axes.items():
+            if not isinstance(values, list):
+                raise StudyError(f"{path}: {where} {key} = {values!r} has the wrong type: expected a list of values")
+            if not values:
+                raise StudyError(f"{path}: {where} {key} is an empty axis: give at least one value")
+            for v in values:
+                _check_scalar(path, f"{where} {key}", v)
+        yield name, {"axes": axes, "allow_unsafe": _allow_unsafe(path, where, table)}
+
+
+def _cases(path: Path, value):
+    for i, table in enumerate(_as_list(path, "case", value), start=1):
+        name = table.get("name")
+        if not isinstance(name, str) or not name:
+            raise StudyError(f"{path}: [[case]] number {i}: name = {name!r} is missing or has the wrong type: "
+                             f"expected a string")
+        where = f"[[case]] {name!r}"
+        values = _parameter_values(path, where, table, ("name", "scene_file", "allow_unsafe"))
+        for key, v in values.items():
+            _check_scalar(path, f"{where} {key}", v)
+        case = {"name": name, "values": values, "allow_unsafe": _allow_unsafe(path, where, table)}
+        if "scene_file" in table:
+            case["scene_file"] = table["scene_file"]
+        yield case
+
+
+def _check_scalar(path: Path, where: str, value) -> None:
+    if isinstance(value, (list, Mapping)):
+        raise StudyError(f"{path}: {where}: value {value!r} has the wrong type: expected a number, string or boolean")
+
+
+_ONSET_KEYS = {
+    "name": (str, "a string"),
+    "h0_over_D": (list, "a non-empty list of numbers in (0, 1)"),
+    "tolerance": (float, "a number > 0"),
+    "max_runs": (int, "an integer >= 2"),
+    "bracket_half_width": (float, "a number > 0"),
+    "widen_factor": (float, "a number >= 1"),
+    "froude_min": (float, "a number > 0"),
+    "froude_max": (float, "a number > froude_min"),
+}
+
+
+def _onset_settings(path: Path, table) -> OnsetSettings:
+    if not isinstance(table, Mapping):
+        raise StudyError(f"{path}: [onset] must be a table")
+    _reject_unknown(path, "[onset]", table, _ONSET_KEYS)
+    kwargs = {}
+    for key, value in table.items():
+        kind, allowed = _ONSET_KEYS[key]
+        wrong = (isinstance(value, bool)
+                 or (kind is float and not isinstance(value, (int, float)))
+                 or (kind is not float and not isinstance(value, kind)))
+        if wrong:
+            raise StudyError(f"{path}: [onset] {key} = {value!r} has the wrong type: expected {allowed}")
+        kwargs[key] = float(value) if kind is float else value
+    etas = kwargs.get("h0_over_D", [])
+    if not etas:
+        raise StudyError(f"{path}: [onset] h0_over_D is an empty axis: expected {_ONSET_KEYS['h0_over_D'][1]}")
+    for eta in etas:
+        if isinstance(eta, bool) or not isinstance(eta, (int, float)) or not 0 < eta < 1:
+            raise StudyError(f"{path}: [onset] h0_over_D value {eta!r} is out of range: allowed (0, 1)")
+    kwargs["h0_over_D"] = tuple(float(e) for e in etas)
+    settings = OnsetSettings(**kwargs)
+    checks = (
+        ("tolerance", settings.tolerance > 0),
+        ("max_runs", settings.max_runs >= 2),
+        ("bracket_half_width", settings.bracket_half_width > 0),
+        ("widen_factor", settings.widen_factor >= 1),
+        ("froude_min", settings.froude_min > 0),
+        ("froude_max", settings.froude_max > settings.froude_min),
+    )
+    for key, ok in checks:
+        if not ok:
+            raise StudyError(f"{path}: [onset] {key} = {getattr(settings, key)!r} is out of range: "
+                             f"allowed {_ONSET_KEYS[key][1]}")
+    return settings
+
+
+# --------------------------------------------------------------------------- runs
+
+
+def _apply(path: Path, where: str, config: RunConfig, overrides: Mapping[str, Any]) -> RunConfig:
+    try:
+        return with_overrides(config, overrides)
+    except ConfigError as err:
+        raise StudyError(f"{path}: {where}: {err}") from None
+
+
+def _format_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return format(value, ".6g")
+    return str(value)
+
+
+def _label_part(values: Mapping[str, Any]) -> str:
+    leaves = [k.rpartition(".")[2] for k in values]
+    names = [leaf if leaves.count(leaf) == 1 else key for leaf, key in zip(leaves, values)]
+    return ",".join(f"{n}={_format_value(v)}" for n, v in zip(names, values.values()))
+
+
+def _make_spec(path: Path, label: str, base: RunConfig, values: Mapping[str, Any], unsafe) -> RunSpec:
+    config = _apply(path, f"case {label!r}", base, values)
+    try:
+        check_config(config, unsafe)
+    except ConfigError as err:
+        raise StudyError(f"{path}: case {label!r}: {err}") from None
+    return RunSpec(label=label, config=config, run_id=run_id(config), params=dict(values),
+                   allow_unsafe=tuple(dict.fromkeys(unsafe)))
+
+
+def _expand_grid(path: Path, base: RunConfig, name: str, grid: Mapping, unsafe) -> list[RunSpec]:
+    keys = list(grid["axes"])
+    specs = []
+    for combo in itertools.product(*(grid["axes"][k] for k in keys)):
+        values = dict(zip(keys, combo))
+        specs.append(_make_spec(path, f"{name}/{_label_part(values)}", base, values, unsafe + grid["allow_unsafe"]))
+    return specs
+
+
+def _add_axis(axes: list[str], key: str) -> None:
+    if key not in axes:
+        axes.append(key)
+
+
+def _reject_duplicates(path: Path, runs: list[RunSpec]) -> None:
+    by_label: dict[str, RunSpec] = {}
+    by_id: dict[str, RunSpec] = {}
+    for spec in runs:
+        if spec.label in by_label:
+            raise StudyError(f"{path}: two runs are labelled {spec.label!r}: give every case its own name")
+        if spec.run_id in by_id:
+            first = by_id[spec.run_id]
+            raise StudyError(f"{path}: duplicate runs: cases {first.label!r} and {spec.label!r} resolve to the same "
+                             f"parameters (run_id {spec.run_id}); remove one of them")
+        by_label[spec.label] = by_id[spec.run_id] = spec
+
+
+_ONSET_SCENE_FIELDS = ("h0_over_D", "froude", "diameter", "bend_radius", "deflection_deg")
+
+
+def _check_onset_scene(path: Path, base: RunConfig, onset: OnsetSettings, unsafe) -> None:
+    """The search needs a pipe-bend scene; its first brackets are validated before any compute.
+
+    Later probes (a widened bracket) are validated when the search reaches them; one that is
+    not a valid run (say, too fast for the speed of sound) ends that h0/D's search with the
+    reason.
+    """
+    missing = [f for f in _ONSET_SCENE_FIELDS if not hasattr(base.scene, f)]
+    if missing:
+        raise StudyError(f"{path}: [onset] needs a pipe-bend scene with fields {', '.join(_ONSET_SCENE_FIELDS)}; "
+                         f"scene {base.scene.name!r} lacks {', '.join(missing)}")
+    for search, _ in searches_for(onset, base.scene):
+        for froude in (search.lo, search.hi):
+            values = {"scene.h0_over_D": search.h0_over_D, "scene.froude": froude}
+            _make_spec(path, f"{onset.name}/{_label_part(values)}", base, values, unsafe)
+
+
+__all__ = ["StudyError", "RunSpec", "OnsetSettings", "Study", "load_study", "select_runs", "check_config",
+           "PARAMETER_SECTIONS", "UNSAFE_FALLBACKS"]

@@ -1,0 +1,182 @@
+"""Sweeps on a real dask LocalCluster (2 worker processes, 1 thread each) and killed clients.
+
+The run function is the cheap fake of tests/test_study_fakes.py (a short sleep, then a valid
+run file), so these tests check the machinery only: a study completes on the cluster; a
+worker killed in the middle of a run does not lose that run; a sweep whose client is killed
+(SIGINT, or SIGKILL with nothing left to clean up) leaves no half-written file that counts as
+done, and the rerun computes exactly the runs that are not complete.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from sphflow.io.runfile import run_file_status
+from sphflow.study import DaskExecutor, load_study, sweep
+from sphflow.study.progress import Progress
+from test_study_fakes import fake_run
+from test_study_spec import HEAD, write_study
+from test_study_sweep import quiet
+
+TESTS = Path(__file__).resolve().parent
+REPO = TESTS.parent
+
+SIX = HEAD + """
+    [grid]
+    scene.h0_over_D = [0.5, 0.6]
+    scene.froude = [1.5, 2.2, 3.0]
+"""
+FOUR = HEAD + "[grid]\nnumerics.alpha = [0.0, 0.01, 0.1, 0.2]\n"
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """One local cluster for the module; workers inherit the fake's settings at spawn."""
+    ledger = tmp_path_factory.mktemp("dask") / "ledger.txt"
+    saved = {k: os.environ.get(k) for k in ("SPHFLOW_FAKE_SLEEP", "SPHFLOW_FAKE_LEDGER")}
+    os.environ["SPHFLOW_FAKE_SLEEP"] = "0.5"
+    os.environ["SPHFLOW_FAKE_LEDGER"] = str(ledger)
+    executor = DaskExecutor(workers=2, threads_per_worker=1, dashboard_address=None, run_function=fake_run)
+    try:
+        yield executor, ledger
+    finally:
+        executor.close()
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def ledger_lines(ledger: Path) -> list[tuple[str, int]]:
+    if not ledger.exists():
+        return []
+    return [(rid, int(pid)) for rid, pid in (line.split() for line in ledger.read_text().splitlines())]
+
+
+def test_four_run_study_completes_on_a_local_cluster(cluster, tmp_path):
+    executor, ledger = cluster
+    assert executor.slots == 2 and executor.one_run_per_worker
+    study = load_study(write_study(tmp_path, FOUR))
+    result = sweep(study, tmp_path / "results", executor=executor, progress=quiet())
+    assert result.exit_code == 0
+    assert sorted(o.state for o in result.outcomes.values()) == ["complete"] * 4
+    for spec in study.runs:
+        assert run_file_status(tmp_path / "results" / "t" / "runs" / f"{spec.run_id}.nc")[0] == "complete"
+    pids = {pid for rid, pid in ledger_lines(ledger) if rid in {r.run_id for r in study.runs}}
+    assert len(pids) == 2  # both worker processes ran runs
+    assert (tmp_path / "results" / "t" / "study.nc").exists()
+
+
+def test_a_worker_killed_mid_run_does_not_lose_the_run(cluster, tmp_path):
+    executor, ledger = cluster
+    study = load_study(write_study(tmp_path, FOUR.replace("0.0, 0.01, 0.1, 0.2", "0.3, 0.4, 0.5, 0.6")))
+    ids = {r.run_id for r in study.runs}
+    killed: list[tuple[str, int]] = []
+
+    def kill_first_started():
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            started = [(rid, pid) for rid, pid in ledger_lines(ledger) if rid in ids]
+            if started:
+                os.kill(started[0][1], signal.SIGKILL)  # the worker process running that run
+                killed.append(started[0])
+                return
+            time.sleep(0.05)
+
+    killer = threading.Thread(target=kill_first_started)
+    killer.start()
+    result = sweep(study, tmp_path / "results", executor=executor, progress=quiet())
+    killer.join()
+    assert killed, "no run started within 60 s"
+    assert result.exit_code == 0, [o.message for o in result.failed]
+    for rid in ids:
+        assert run_file_status(tmp_path / "results" / "t" / "runs" / f"{rid}.nc")[0] == "complete"
+    attempts = [rid for rid, _ in ledger_lines(ledger) if rid == killed[0][0]]
+    assert len(attempts) == 2  # the killed run was started again on a live worker
+
+
+def sweep_in_subprocess(study: Path, out: Path, ledger: Path, sleep: float, *extra: str) -> subprocess.Popen:
+    env = dict(os.environ, SPHFLOW_FAKE_SLEEP=str(sleep), SPHFLOW_FAKE_LEDGER=str(ledger), SPHFLOW_FAKE_JUNK="1",
+               PYTHONPATH=os.pathsep.join([str(TESTS), str(REPO), os.environ.get("PYTHONPATH", "")]))
+    command = [sys.executable, "-m", "sphflow.study", "sweep", str(study), "--out", str(out),
+               "--run-function", "test_study_fakes:fake_run", *extra]
+    return subprocess.Popen(command, env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+
+
+def wait_for_runs(runs: Path, proc: subprocess.Popen, complete: int, corrupt: int, timeout: float = 60) -> None:
+    """Until ``complete`` runs are done and ``corrupt`` runs are half-written at their final name."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            pytest.fail(f"the sweep ended early: {proc.stdout.read().decode()}")
+        states = [run_file_status(p)[0] for p in runs.glob("*.nc")] if runs.is_dir() else []
+        if states.count("complete") >= complete and states.count("corrupt") >= corrupt:
+            return
+        time.sleep(0.05)
+    pytest.fail(f"not {complete} runs complete and {corrupt} half-written after {timeout} s")
+
+
+def end_group(proc: subprocess.Popen) -> None:
+    """Whatever the killed client left running in its session goes too (ids from our own Popen)."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+
+
+def check_rerun_finishes_exactly_the_rest(study_path: Path, out: Path, ledger: Path, monkeypatch) -> None:
+    study = load_study(study_path)
+    runs = out / "t" / "runs"
+    states = {r.run_id: run_file_status(runs / f"{r.run_id}.nc")[0] for r in study.runs}
+    assert "complete" in states.values() and set(states.values()) - {"complete"}, states
+    assert "corrupt" in states.values()  # the half-written files at the final name ...
+    unfinished = sorted(rid for rid, state in states.items() if state != "complete")
+    before = len(ledger_lines(ledger))
+    monkeypatch.setenv("SPHFLOW_FAKE_SLEEP", "0")
+    monkeypatch.setenv("SPHFLOW_FAKE_LEDGER", str(ledger))
+    monkeypatch.delenv("SPHFLOW_FAKE_JUNK", raising=False)
+    result = sweep(study, out, run_function=fake_run, progress=Progress("t", stream=open(os.devnull, "w")))
+    assert result.exit_code == 0
+    assert sorted(rid for rid, _ in ledger_lines(ledger)[before:]) == unfinished  # ... are redone, nothing else
+    assert all(run_file_status(runs / f"{r.run_id}.nc")[0] == "complete" for r in study.runs)
+
+
+def test_sigint_to_the_client_then_rerun_finishes_only_the_missing_runs(tmp_path, monkeypatch):
+    path = write_study(tmp_path, SIX)
+    out, ledger = tmp_path / "results", tmp_path / "ledger.txt"
+    # 2 s runs: the 0.8 s grace a worker gets on Ctrl-C cannot finish a half-written one
+    proc = sweep_in_subprocess(path, out, ledger, 2.0, "--workers", "2", "--threads-per-worker", "1",
+                               "--dashboard-address", "off")
+    try:
+        wait_for_runs(out / "t" / "runs", proc, complete=2, corrupt=1)  # runs in flight left half-written files
+        proc.send_signal(signal.SIGINT)
+        output = proc.communicate(timeout=60)[0].decode()
+    finally:
+        end_group(proc)
+    assert proc.returncode == 130, output
+    assert "interrupted" in output
+    check_rerun_finishes_exactly_the_rest(path, out, ledger, monkeypatch)
+
+
+def test_sigkill_of_the_client_then_rerun_finishes_only_the_missing_runs(tmp_path, monkeypatch):
+    path = write_study(tmp_path, SIX)
+    out, ledger = tmp_path / "results", tmp_path / "ledger.txt"
+    proc = sweep_in_subprocess(path, out, ledger, 1.0, "--executor", "serial")
+    try:
+        wait_for_runs(out / "t" / "runs", proc, complete=2, corrupt=1)
+        proc.kill()
+        proc.wait(timeout=30)
+    finally:
+        end_group(proc)
+    assert proc.returncode == -signal.SIGKILL
+    check_rerun_finishes_exactly_the_rest(path, out, ledger, monkeypatch)
