@@ -82,6 +82,13 @@ def _run(args) -> int:
     return 0
 
 
+def _pipeline(args) -> int:
+    from .pipeline import run_pipeline
+
+    extra = ["--executor", args.executor] if args.executor else []
+    return run_pipeline(args.name, out=args.out, extra_sweep_args=extra)
+
+
 def _bench(args) -> int:
     from . import bench
 
@@ -100,6 +107,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default="results/runs", help="output folder (default: results/runs)")
     run.add_argument("--reference", help="reference profile CSV (theta_deg,z_m or s_m,z_m) for CV(RMSE)")
     run.set_defaults(func=_run)
+
+    pipeline = sub.add_parser("pipeline", help="run a pipeline (pipelines/NAME.toml): its studies, then one report")
+    pipeline.add_argument("name", help="quick, paper, or a pipeline TOML path")
+    pipeline.add_argument("--out", default="results", help="results folder (default: results)")
+    pipeline.add_argument("--executor", choices=("serial", "dask"), help="passed on to every sweep")
+    pipeline.set_defaults(func=_pipeline)
 
     check = sub.add_parser("check", help="run a verification scene against its reference and write a picture")
     check.add_argument("case", choices=CHECKS)

@@ -89,8 +89,9 @@ class TimeConfig:
     """Earliest time a run may stop as steady [s]; covers the spin-up."""
     steady_window: float = 0.2
     """Length of each of the two windows whose probe means must agree [s]."""
-    steady_tolerance_dp: float = 0.3
-    """Agreement tolerance of window means, in units of dp (elevations) [1]."""
+    steady_tolerance_dp: float = 1.0
+    """Agreement tolerance of window means, in units of dp [1]: a wall elevation is the highest
+    particle of a band, so it moves in steps of about dp and its mean is known to about that."""
 
 
 @dataclass(frozen=True)
@@ -143,8 +144,8 @@ def validate(config: RunConfig, allow_unsafe=()) -> RunConfig:
     """
     unknown = [name for name in allow_unsafe if name not in UNSAFE_CHECKS]
     if unknown:
-        raise ConfigError(f"allow_unsafe = {list(allow_unsafe)!r}: {', '.join(unknown)} is not a safety check "
-                          f"that may be let pass; allowed: {', '.join(UNSAFE_CHECKS)}")
+        raise ConfigError(f"allow_unsafe = {list(allow_unsafe)!r}: {', '.join(unknown)} cannot be let pass "
+                          f"(it is not an optional safety check); allowed: {', '.join(UNSAFE_CHECKS)}")
     f, n, t = config.fluid, config.numerics, config.time
     for group, obj in (("fluid", f), ("numerics", n), ("time", t)):
         for fld in fields(obj):
@@ -173,8 +174,8 @@ def validate(config: RunConfig, allow_unsafe=()) -> RunConfig:
     _check("time.t_end", t.t_end, t.t_end > 0, "> 0 s")
     _check("time.output_interval", t.output_interval, 0 < t.output_interval <= t.t_end, f"(0, t_end = {t.t_end}] s")
     _check("time.min_time", t.min_time, t.min_time >= 0, ">= 0 s (a value past t_end never stops early)")
-    _check("time.steady_window", t.steady_window, t.steady_window >= t.output_interval,
-           f">= output_interval = {t.output_interval} s")
+    _check("time.steady_window", t.steady_window, t.steady_window > 0,
+           "> 0 s (a window shorter than output_interval holds one sample)")
     _check("time.steady_tolerance_dp", t.steady_tolerance_dp, t.steady_tolerance_dp > 0, "> 0")
     o = config.output
     if not isinstance(o.vtk_snapshots, bool):

@@ -42,6 +42,9 @@ class Recorder:
         "specific_energy", "active_particles", "leaked_particles", "max_density_deviation")})
     failure: str = ""
     initial_fluid: int = 0
+    gauge_discharge: list = field(default_factory=list)
+    """Discharge through the gauge section (velocity-weighted, unlike the quantised crossing
+    counts of inflow_discharge); its steady mean is the achieved discharge."""
 
     def __post_init__(self):
         info = self.setup.info
@@ -53,7 +56,12 @@ class Recorder:
         self.gauge = int(np.flatnonzero(self.kinds == "gauge")[0])
         t, dp = self.config.time, self.config.numerics.dp
         window = max(1, int(round(t.steady_window / t.output_interval)))
-        min_samples = int(math.ceil(t.min_time / t.output_interval)) + 1
+        # No stop before the inflow has crossed the whole domain once and a half: the probes
+        # can look steady while the front is still on its way to the outflow.
+        info = self.setup.info
+        transit = (info["centreline"].s_outflow - info["centreline"].s_inflow) / info["mean_velocity"]
+        self.earliest_stop = max(t.min_time, 1.5 * transit)
+        min_samples = int(math.ceil(self.earliest_stop / t.output_interval)) + 1
         self.watched = np.flatnonzero(np.isin(self.kinds, ("gauge", "bend")))
         self.detector = SteadyDetector(window, t.steady_tolerance_dp * dp, min_samples)
         self.window = window
@@ -76,6 +84,7 @@ class Recorder:
         rec["surface_elevation"].append(probe["surface_elevation"])
         rec["crown_wetted"].append(probe["crown_wetted"])
         rec["gauge_depth"].append(probe["depth"][self.gauge])
+        self.gauge_discharge.append(probe["discharge"][self.gauge])
         rec["specific_energy"].append(probe["specific_energy"])
         vol = self.particle_volume
         rec["inflow_discharge"].append((entered - entered_last) * vol / dt if dt > 0 else math.nan)
@@ -96,7 +105,7 @@ class Recorder:
 
     def should_stop(self, sim) -> bool:
         t = self.config.time
-        if t.stop_when_steady and self.detector.steady_at is not None and sim.time >= t.min_time:
+        if t.stop_when_steady and self.detector.steady_at is not None and sim.time >= self.earliest_stop:
             return True
         entered = max(self.setup.info["inflow"].entered + self.initial_fluid, 1)
         return self.leaked(sim) > 0.05 * entered  # hopeless; classify() will call it unstable
@@ -200,7 +209,8 @@ def _results_dataset(config, setup, sim, recorder, failure, reference, reference
         mean_surface = mean("surface_elevation")
         mean_energy = mean("specific_energy")
         gauge_mean = float(mean("gauge_depth")) if n_samples else math.nan
-        discharge_mean = float(mean("inflow_discharge")) if n_samples else math.nan
+        gauge_q = np.asarray(recorder.gauge_discharge, dtype=np.float64)[window]
+        discharge_mean = float(np.mean(gauge_q)) if steady is not None and gauge_q.size else math.nan
     centreline = info["centreline"]
     heads = mean_energy + centreline.invert_z(recorder.s)
     downstream = np.flatnonzero(recorder.kinds == "downstream")
@@ -225,7 +235,7 @@ def _results_dataset(config, setup, sim, recorder, failure, reference, reference
         "simulated_time_s": sim.time,
         "title": f"sphflow run {run_id(config)}: {config.scene.name}",
         "prescribed_discharge": info["discharge"], "h0": info["h0"], "buffer_rows": info["buffer_rows"],
-        "buffer_velocity": info["buffer_velocity"], "fluid_particles_max": particles,
+        "buffer_velocity": info["inflow"].velocity, "fluid_particles_max": particles,
         "pair_interactions": sim.pair_interactions,
     }
     if reference_path:

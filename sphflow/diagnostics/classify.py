@@ -7,9 +7,11 @@ that made them, so that a reader can check every call:
 - unstable: the run failed numerically (its reason is kept), or more than LEAK_SHARE of the
   fluid that entered leaked through walls or was removed for a bad density.
 - choking: the flow turned pressurised and a jump moved upstream: the mean gauge depth rose
-  above h0 (1 + CHOKE_GAUGE_RISE) + 2 dp, or a section ran full (crown wetted in at least
-  CROWN_SHARE of the samples with both walls' mean elevation at least D - 2 dp) upstream of
-  the bend end.
+  above h0 (1 + CHOKE_GAUGE_RISE) + 2 dp, or a section upstream of the bend ran full (crown
+  wetted in at least CROWN_SHARE of the samples with both walls' mean elevation at least
+  D - 2 dp). Inside the bend a full-looking section is not evidence of choking: helical flow
+  climbs the outer wall, crosses the crown and runs down the inner wall, which wets both wall
+  bands and the crown while the pipe is far from full.
 - helical: the outer-wall wave reaches the crown: in some bend section the crown is wetted in
   at least CROWN_SHARE of the samples. beta is the angle of the first such section from the
   bend start (the seed's Fig. 7 location, beta = 22.5 deg in the calibration experiment).
@@ -61,9 +63,9 @@ def classify(*, window: slice, theta_deg: np.ndarray, section_kind: np.ndarray, 
         evidence["reason"] = f"gauge depth {gauge:.4g} m > {limit:.4g} m: a jump moved upstream"
         return CHOKING, math.nan, evidence
     full = (crown_share >= CROWN_SHARE) & np.all(elevation >= diameter - 2.0 * dp, axis=1)
-    upstream_of_bend_end = np.isin(section_kind, ("gauge", "upstream", "bend"))
-    if np.any(full & upstream_of_bend_end):
-        k = int(np.flatnonzero(full & upstream_of_bend_end)[0])
+    upstream = np.isin(section_kind, ("gauge", "upstream"))
+    if np.any(full & upstream):
+        k = int(np.flatnonzero(full & upstream)[0])
         evidence["reason"] = f"section {k} runs full (crown wetted {crown_share[k]:.0%} of the time, both walls at the crown)"
         evidence["section"] = k
         return CHOKING, math.nan, evidence

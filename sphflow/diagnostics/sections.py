@@ -10,8 +10,10 @@ the smallest that always holds particles of a resolved flow:
   elevation at a wall is the height above the local invert of the highest such particle plus
   dp/2 (a particle fills the half-spacing above its centre).
 - Crown: the section counts as wetted at the crown when at least CROWN_MIN_PARTICLES particles
-  of the band have zeta >= D - CROWN_BAND_DP dp (the crown's natural top row is at D - dp/2);
-  two, so that a single splashed particle does not count.
+  of the wall band lie within CROWN_HALF_ANGLE_DEG of the crown (phi = 180 deg, phi measured
+  around the pipe axis from the invert); two, so that a single splashed particle does not
+  count. An angle, not a height, so that the test means the same at every spacing: a height
+  band of 2 dp would take in the upper outer wall at coarse spacings.
 - Depth on the centreline (the gauge depth): the colour function c = sum_j V_j W(r - r_j),
   interpolated on the vertical line through the centreline, is 1 inside the water and falls to
   0 across the free surface; the depth is the highest level where c >= 1/2 (resolved to
@@ -37,7 +39,7 @@ from ..sph.state import FLUID
 
 BAND_DP = 2.0
 WALL_BAND_DP = 2.0
-CROWN_BAND_DP = 2.0
+CROWN_HALF_ANGLE_DEG = 20.0
 CROWN_MIN_PARTICLES = 2
 LEVEL_STEP_DP = 0.125
 
@@ -120,7 +122,9 @@ class SectionProbe:
                 band = near_wall & on_side
                 if band.any():
                     surface[k, side] = zt[band].max() + 0.5 * dp
-            crown[k] = float(np.count_nonzero(zt >= D - CROWN_BAND_DP * dp) >= CROWN_MIN_PARTICLES)
+            phi = np.degrees(np.abs(np.arctan2(e, 0.5 * D - zt)))  # 0 at the invert, 180 at the crown
+            at_crown = near_wall & (phi >= 180.0 - CROWN_HALF_ANGLE_DEG)
+            crown[k] = float(np.count_nonzero(at_crown) >= CROWN_MIN_PARTICLES)
             x0, y0, tx, ty, _, _ = c.frame(sec.s)
             z_inv = float(c.invert_z(sec.s))
             profile = colour_profile(x[idx], y[idx], z[idx], volume[idx], float(x0), float(y0),
