@@ -37,6 +37,28 @@ def buffer_slices(coef_h: float) -> int:
 
 
 @dataclass(frozen=True)
+class ConduitInflow:
+    """The inflow fields every conduit scene has (the scenes add their geometry)."""
+
+    diameter: float = 0.15
+    """Pipe diameter D [m]."""
+    h0_over_D: float = 0.6
+    """Relative inflow depth h0/D at the gauge."""
+    froude: float = 2.28
+    """Inflow Froude number Fr0 = Q / sqrt(g D h0^4)."""
+    gauge_distance: float = 0.3
+    """Distance of the gauging section upstream of the bend start (straight pipe: of its end) [m]."""
+    buffer_offset_dp: float = 2.0
+    """delta_z / dp: gap between the wall particles and the buffer column (seed: 2)."""
+    buffer_rows: int = 0
+    """Rows of the buffer column; 0 = chosen automatically by energy matching to uniform flow at h0."""
+    inflow_mode: str = "recycle"
+    """'recycle' (short column refilled with outflow particles) or 'preload' (column V t_end long)."""
+    prefill: bool = True
+    """Start with the upstream reach filled with the uniform-flow state (the seed starts empty)."""
+
+
+@dataclass(frozen=True)
 class InflowSpec:
     """The inflow a conduit scene asks for, resolved to numbers."""
 

@@ -22,7 +22,7 @@ from typing import ClassVar
 from ..config import ConfigError, RunConfig
 from ..diagnostics.sections import Section
 from .base import SceneSetup, check_positive
-from .conduit import build_conduit, check_inflow_fields, max_conduit_speed, resolve_inflow
+from .conduit import ConduitInflow, build_conduit, check_inflow_fields, max_conduit_speed, resolve_inflow
 from .pipe_geometry import Centreline
 
 
@@ -35,11 +35,9 @@ def check_reach(where: str, length, config: RunConfig) -> None:
 
 
 @dataclass(frozen=True)
-class PipeBend:
+class PipeBend(ConduitInflow):
     name: ClassVar[str] = "pipe_bend"
     dims: ClassVar[int] = 3
-    diameter: float = 0.15
-    """Pipe diameter D [m]."""
     bend_radius: float = 0.45
     """Radius R of the bend centreline [m] (seed: D/R = 1/3)."""
     deflection_deg: float = 45.0
@@ -50,22 +48,8 @@ class PipeBend:
     """Straight reach from the bend end to the outflow section [m]."""
     bottom_slope: float = 0.0
     """Invert slope S (drop per metre of centreline), in [0, 0.1]."""
-    h0_over_D: float = 0.6
-    """Relative inflow depth h0/D at the gauge."""
-    froude: float = 2.28
-    """Inflow Froude number Fr0 = Q / sqrt(g D h0^4)."""
-    gauge_distance: float = 0.3
-    """Distance of the gauging section upstream of the bend start [m]."""
     section_step_deg: float = 2.5
     """Spacing of the bend probe sections [degree]."""
-    buffer_offset_dp: float = 2.0
-    """delta_z / dp: gap between the wall particles and the buffer column (seed: 2)."""
-    buffer_rows: int = 0
-    """Rows of the buffer column; 0 = matched automatically so that the gauge depth is h0."""
-    inflow_mode: str = "recycle"
-    """'recycle' (short column refilled with outflow particles) or 'preload' (column V t_end long)."""
-    prefill: bool = True
-    """Start with the upstream reach filled with the uniform-flow state (the seed starts empty)."""
 
     @property
     def centreline(self) -> Centreline:

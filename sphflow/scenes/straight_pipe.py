@@ -14,33 +14,17 @@ from typing import ClassVar
 from ..config import ConfigError, RunConfig
 from ..diagnostics.sections import Section
 from .base import SceneSetup
-from .conduit import build_conduit, check_inflow_fields, max_conduit_speed, resolve_inflow
+from .conduit import ConduitInflow, build_conduit, check_inflow_fields, max_conduit_speed, resolve_inflow
 from .pipe_bend import check_reach
 from .pipe_geometry import Centreline
 
 
 @dataclass(frozen=True)
-class StraightPipe:
+class StraightPipe(ConduitInflow):
     name: ClassVar[str] = "straight_pipe"
     dims: ClassVar[int] = 3
-    diameter: float = 0.15
-    """Pipe diameter D [m]."""
     length: float = 1.0
     """Length from the inflow to the outflow section [m]."""
-    h0_over_D: float = 0.6
-    """Relative inflow depth h0/D."""
-    froude: float = 2.28
-    """Inflow Froude number Fr0 = Q / sqrt(g D h0^4)."""
-    gauge_distance: float = 0.3
-    """Distance of the gauging section upstream of the outflow section [m]."""
-    buffer_offset_dp: float = 2.0
-    """delta_z / dp (seed: 2)."""
-    buffer_rows: int = 0
-    """Rows of the buffer column; 0 = matched automatically to h0 at the gauge."""
-    inflow_mode: str = "recycle"
-    """'recycle' or 'preload'."""
-    prefill: bool = True
-    """Start filled with the uniform-flow state."""
 
     @property
     def centreline(self) -> Centreline:
