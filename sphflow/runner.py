@@ -40,7 +40,6 @@ class Recorder:
     samples: dict = field(default_factory=lambda: {k: [] for k in (
         "time", "surface_elevation", "crown_wetted", "gauge_depth", "inflow_discharge", "outflow_discharge",
         "specific_energy", "active_particles", "leaked_particles", "max_density_deviation")})
-    failure: str = ""
     initial_fluid: int = 0
     gauge_discharge: list = field(default_factory=list)
     """Discharge through the gauge section (velocity-weighted, unlike the quantised crossing

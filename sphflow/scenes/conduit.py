@@ -24,7 +24,7 @@ from ..hydraulics import discharge_from_froude, flow_area, supercritical_thresho
 from ..sph.eos import hydrostatic_density
 from ..sph.open_boundaries import BufferInflow, PlaneOutflow
 from ..sph.state import BUFFER, FLUID, GONE, WALL, ParticleState
-from .base import SceneSetup, wall_layers
+from .base import SceneSetup, check_positive, wall_layers
 from .pipe_geometry import Centreline, sweep_section, wall_ring, water_column
 
 #: Slices in the recycled buffer column: the kernel support (2h) plus two, so that fluid at
@@ -73,8 +73,6 @@ class InflowSpec:
 
 def check_inflow_fields(scene, config: RunConfig) -> None:
     """The checks shared by conduit scenes (issue: bad input is an error before compute)."""
-    from .base import check_positive
-
     check_positive("scene.diameter", scene.diameter)
     h0_over_D, froude = scene.h0_over_D, scene.froude
     if not (isinstance(h0_over_D, (int, float)) and 0.0 < h0_over_D < 1.0):

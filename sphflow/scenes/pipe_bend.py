@@ -21,7 +21,7 @@ from typing import ClassVar
 
 from ..config import ConfigError, RunConfig
 from ..diagnostics.sections import Section
-from .base import SceneSetup, check_positive
+from .base import SceneSetup, check_positive, wall_layers
 from .conduit import ConduitInflow, build_conduit, check_inflow_fields, max_conduit_speed, resolve_inflow
 from .pipe_geometry import Centreline
 
@@ -60,8 +60,6 @@ class PipeBend(ConduitInflow):
         check_inflow_fields(self, config)
         D, R = self.diameter, self.bend_radius
         check_positive("scene.bend_radius", R)
-        from .base import wall_layers
-
         thickness = wall_layers(config.numerics.coef_h) * config.numerics.dp
         if R <= 0.5 * D + thickness:
             raise ConfigError(f"scene.bend_radius = {R!r} m is out of range: allowed > D/2 + wall thickness = "
