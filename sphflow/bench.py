@@ -7,7 +7,10 @@ after a short warm-up that absorbs numba compilation.
 Figures:
 - particle-steps per second: active particles x steps / wall time;
 - pair interactions per second: i-j evaluations within 2h, summed over both force
-  evaluations of every step (each ordered pair counts once per evaluation);
+  evaluations of every step (each ordered pair counts once per evaluation). The symmetric
+  pair loop evaluates a pair once for both particles and counts it as the two ordered
+  contributions it yields, the same count the gather loop makes for the same pairs; the
+  particle-steps per second are the loop-independent figure;
 - bytes per particle: memory of all per-particle arrays plus the cell table, over particles.
 """
 
@@ -30,8 +33,13 @@ DEFAULT_STEPS = 100
 WARMUP_STEPS = 3
 
 
-def run_benchmark(dp: float = DEFAULT_DP, steps: int = DEFAULT_STEPS, threads: int | None = None) -> dict:
-    """Build the scene, warm up, time ``steps`` steps and return the figures."""
+def run_benchmark(dp: float = DEFAULT_DP, steps: int = DEFAULT_STEPS, threads: int | None = None,
+                  pair_loop: str = "symmetric") -> dict:
+    """Build the scene, warm up, time ``steps`` steps and return the figures.
+
+    ``pair_loop`` is the Simulation's ("symmetric" or the reference "gather"), so that both
+    can be measured in one run on the same machine.
+    """
     if not (dp > 0):
         raise ValueError(f"--dp = {dp!r} is out of range: allowed > 0 m")
     if steps < 1:
@@ -45,7 +53,8 @@ def run_benchmark(dp: float = DEFAULT_DP, steps: int = DEFAULT_STEPS, threads: i
         time=TimeConfig(t_end=10.0, output_interval=1.0),
     ))
     setup = config.scene.build(config)
-    sim = Simulation(setup.state, setup.domain_lo, setup.domain_hi, setup.dims, config.fluid, config.numerics)
+    sim = Simulation(setup.state, setup.domain_lo, setup.domain_hi, setup.dims, config.fluid, config.numerics,
+                     pair_loop=pair_loop)
     for _ in range(WARMUP_STEPS):
         sim.step()
     pairs_before, steps_before = sim.pair_interactions, sim.steps
@@ -59,6 +68,7 @@ def run_benchmark(dp: float = DEFAULT_DP, steps: int = DEFAULT_STEPS, threads: i
     n = sim.state.n_total
     return {
         "scene": config.scene.name,
+        "pair_loop": pair_loop,
         "dp_m": dp,
         "particles": n,
         "fluid_particles": int(setup.info["fluid_particles"]),
@@ -81,7 +91,7 @@ def run_benchmark(dp: float = DEFAULT_DP, steps: int = DEFAULT_STEPS, threads: i
 
 def format_figures(fig: dict) -> str:
     lines = [
-        f"scene                      {fig['scene']} (dp = {fig['dp_m'] * 1000:g} mm)",
+        f"scene                      {fig['scene']} (dp = {fig['dp_m'] * 1000:g} mm, {fig['pair_loop']} pair loop)",
         f"particles                  {fig['particles']} ({fig['fluid_particles']} fluid)",
         f"steps                      {fig['steps']} (simulated {fig['simulated_time_s']:.4g} s incl. warm-up)",
         f"wall time                  {fig['wall_time_s']:.3f} s",
@@ -94,10 +104,20 @@ def format_figures(fig: dict) -> str:
     return "\n".join(lines)
 
 
-def main(dp: float, steps: int, json_path: str | None, threads: int | None) -> dict:
-    fig = run_benchmark(dp=dp, steps=steps, threads=threads)
-    print(format_figures(fig))
+def main(dp: float, steps: int, json_path: str | None, threads: int | None,
+         pair_loop: str = "symmetric", compare: bool = False) -> dict | list[dict]:
+    """Print the figures; with ``compare``, of both pair loops one after the other in this run."""
+    loops = Simulation.PAIR_LOOPS if compare else (pair_loop,)
+    figures = []
+    for loop in loops:
+        fig = run_benchmark(dp=dp, steps=steps, threads=threads, pair_loop=loop)
+        print(format_figures(fig))
+        figures.append(fig)
+    if compare:
+        base = {f["pair_loop"]: f["particle_steps_per_s"] for f in figures}
+        print(f"symmetric / gather speed  {base['symmetric'] / base['gather']:.2f}x")
+    result = figures if compare else figures[0]
     if json_path:
         with open(json_path, "w") as fh:
-            json.dump(fig, fh, indent=2)
-    return fig
+            json.dump(result, fh, indent=2)
+    return result

@@ -92,7 +92,8 @@ def _pipeline(args) -> int:
 def _bench(args) -> int:
     from . import bench
 
-    bench.main(dp=args.dp, steps=args.steps, json_path=args.json, threads=args.threads)
+    bench.main(dp=args.dp, steps=args.steps, json_path=args.json, threads=args.threads,
+               pair_loop=args.pair_loop, compare=args.compare)
     return 0
 
 
@@ -128,6 +129,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--steps", type=int, default=100, help="timed steps (default 100)")
     bench.add_argument("--json", help="also write the figures to this JSON file")
     bench.add_argument("--threads", type=int, help="numba threads (default: all cores)")
+    bench.add_argument("--pair-loop", choices=("symmetric", "gather"), default="symmetric",
+                       help="rate summation: symmetric (default, each pair once) or the reference gather loop")
+    bench.add_argument("--compare", action="store_true",
+                       help="measure both pair loops one after the other in this run")
     bench.set_defaults(func=_bench)
     for module in ("sphflow.study.cli", "sphflow.report.cli"):
         try:

@@ -14,7 +14,11 @@ take the continuity sum only (:func:`wall_continuity`); buffer particles take no
 acts on them) but act as sources on everyone else. Each i is written by one thread only, so
 the loops are race-free. The cell sort (see neighbours) puts the moving particles (fluid and
 buffer, mixed in cell order) before the walls, and gone particles last, so each function runs
-over one contiguous block.
+over one contiguous block. Coordinates, velocities, rates, cell counts and the gravity vector
+(g_x, g_y, g_z) [m/s^2] are passed in the grid's axis order (neighbours.CellGrid.axes).
+
+These gather loops are the reference form; the time step uses the symmetric pair loop of
+pair_loop by default, which evaluates each pair once and is tested against them.
 
 Shepard filter (seed Eqs. 6-7): rho_i = sum_j m_j W_ij / sum_j (m_j/rho_j) W_ij, self included.
 """
@@ -45,7 +49,7 @@ def _search_box(key, ncx, ncy, ncz, reach):
 @njit(parallel=True, fastmath=True, cache=True)
 def fluid_rates(
     first, last, x, y, z, vx, vy, vz, rho, mass, kind, p_over_rho2, sound,
-    cell, cell_start, ncx, ncy, ncz, reach, h, sigma, alpha, gravity,
+    cell, cell_start, ncx, ncy, ncz, reach, h, sigma, alpha, g_x, g_y, g_z,
     ax, ay, az, drho, visc_rate,
 ):
     """Continuity, momentum and artificial viscosity (seed Eqs. 2-3) for fluid i in first..last-1.
@@ -106,9 +110,9 @@ def fluid_rates(
                         ax_i += s * dx
                         ay_i += s * dy
                         az_i += s * dz
-        ax[i] = ax_i
-        ay[i] = ay_i
-        az[i] = az_i - gravity
+        ax[i] = ax_i + g_x
+        ay[i] = ay_i + g_y
+        az[i] = az_i + g_z
         drho[i] = drho_i
         visc_rate[i] = visc_i
         n_pairs += count_i

@@ -1,7 +1,11 @@
 """Cell-linked-list neighbour search with particles reordered by cell.
 
-The grid has cells of side 2h / CELLS_PER_SUPPORT over the domain box. Cell index
-c = ix + ncx (iy + ncy iz), so the cells ix-reach..ix+reach of one (iy, iz) row are consecutive
+The grid has cells of side 2h / CELLS_PER_SUPPORT over the domain box. Its axes 0, 1, 2 are
+the world axes in the order ``CellGrid.axes``: axis 2 (the slowest in memory) is the one with
+the most cells, so that the symmetric pair loop can cut many slabs across it (see pair_loop),
+and axis 0 (the fastest) the one with the next most, so that rows are long. Kernels receive
+coordinates, velocities and cell counts in this order. Cell index
+c = c0 + n0 (c1 + n1 c2), so the cells c0-reach..c0+reach of one (c1, c2) row are consecutive
 and, once particles are sorted by cell, their particles form one contiguous index range: a
 particle's neighbours lie in (2 reach + 1)^2 contiguous ranges (2 reach + 1 in 2D) per block,
 read sequentially from memory.
@@ -36,7 +40,11 @@ CELLS_PER_SUPPORT = 2
 
 
 class CellGrid:
-    """Geometry of the cell grid over the box [lo, hi]; ``cell_start`` has 2 ncells + 2 entries."""
+    """Geometry of the cell grid over the box [lo, hi]; ``cell_start`` has 2 ncells + 2 entries.
+
+    ``axes[k]`` is the world axis (0 x, 1 y, 2 z) of grid axis k; ``n0, n1, n2`` are the cell
+    counts along grid axes 0, 1, 2 and ``lo_grid`` the box corner in grid order.
+    """
 
     def __init__(self, lo, hi, support: float, dims: int, reach: int = 1):
         self.lo = np.asarray(lo, dtype=np.float64)
@@ -49,9 +57,16 @@ class CellGrid:
         counts = [max(1, int(math.ceil(e / self.cell_size))) for e in extent]
         if dims == 2:
             counts[1] = 1
-        self.ncx, self.ncy, self.ncz = counts
-        self.ncells = self.ncx * self.ncy * self.ncz
+        by_count = sorted(range(3), key=lambda a: (counts[a], a))  # ties keep z slowest
+        self.axes = (by_count[1], by_count[0], by_count[2])
+        self.n0, self.n1, self.n2 = (counts[a] for a in self.axes)
+        self.lo_grid = self.lo[list(self.axes)].copy()
+        self.ncells = self.n0 * self.n1 * self.n2
         self.cell_start = np.zeros(2 * self.ncells + 2, dtype=np.int32)
+
+    def in_grid_order(self, xyz):
+        """The three world-axis items of ``xyz`` in grid-axis order."""
+        return tuple(xyz[a] for a in self.axes)
 
     def nbytes(self) -> int:
         return self.cell_start.nbytes
@@ -59,7 +74,7 @@ class CellGrid:
 
 @njit(cache=True)
 def assign_cells(n, x, y, z, kind, lo_x, lo_y, lo_z, inv_cell, ncx, ncy, ncz, cell):
-    """Sort key of each particle (see the module docstring)."""
+    """Sort key of each particle (see the module docstring); x, y, z in grid-axis order."""
     ncells = ncx * ncy * ncz
     for i in range(n):
         if kind[i] == GONE:
@@ -104,9 +119,8 @@ def sort_by_cell(state, grid: CellGrid) -> None:
     """Reorder every carried array of ``state`` by cell and refresh ``grid.cell_start``."""
     n = state.n_total
     assign_cells(
-        n, state.x, state.y, state.z, state.kind,
-        grid.lo[0], grid.lo[1], grid.lo[2], 1.0 / grid.cell_size,
-        grid.ncx, grid.ncy, grid.ncz, state.cell,
+        n, *grid.in_grid_order((state.x, state.y, state.z)), state.kind,
+        *grid.lo_grid, 1.0 / grid.cell_size, grid.n0, grid.n1, grid.n2, state.cell,
     )
     counting_sort(n, state.cell, 2 * grid.ncells, grid.cell_start, state.order)
     scratch_for = {np.dtype(np.float64): state.scratch, np.dtype(np.int8): state.scratch_i8,

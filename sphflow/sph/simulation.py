@@ -10,6 +10,7 @@ import math
 import time as _time
 from typing import Callable
 
+import numba
 import numpy as np
 
 from ..config import FluidConfig, NumericsConfig
@@ -18,6 +19,7 @@ from .equations import fluid_rates, shepard_density, wall_continuity
 from .integrator import corrector_and_final, predictor, remove_lost_fluid, save_state, time_step
 from .kernels import kernel_sigma
 from .neighbours import CELLS_PER_SUPPORT, CellGrid, sort_by_cell
+from .pair_loop import clear_rates, finish_rates, plan_slabs, symmetric_rates
 from .state import FLUID, ParticleState
 
 
@@ -31,11 +33,22 @@ class Simulation:
     ``lo``/``hi`` bound the domain: fluid that leaves it is taken out of the computation and
     counted in ``lost_left_domain``; fluid whose density leaves [rho_min, rho_max] is counted
     in ``lost_bad_density``. ``post_step`` callables (open boundaries) run after each step.
+
+    ``pair_loop`` picks how the rates are summed: "symmetric" (default, each pair once, see
+    pair_loop) or "gather" (each particle sums over its sources, see equations). Both evaluate
+    the same equations; the gather form is kept as the reference the symmetric one is tested
+    against and for A/B benchmarks.
     """
 
-    def __init__(self, state: ParticleState, lo, hi, dims: int, fluid: FluidConfig, numerics: NumericsConfig):
+    PAIR_LOOPS = ("symmetric", "gather")
+
+    def __init__(self, state: ParticleState, lo, hi, dims: int, fluid: FluidConfig, numerics: NumericsConfig,
+                 pair_loop: str = "symmetric"):
         if dims not in (2, 3):
             raise ValueError(f"dims = {dims!r} is out of range: allowed 2 or 3")
+        if pair_loop not in self.PAIR_LOOPS:
+            raise ValueError(f"pair_loop = {pair_loop!r} is out of range: allowed one of {self.PAIR_LOOPS}")
+        self.pair_loop = pair_loop
         self.state = state
         self.dims = dims
         self.fluid = fluid
@@ -43,6 +56,7 @@ class Simulation:
         self.h = numerics.h
         self.sigma = kernel_sigma(self.h, dims)
         self.grid = CellGrid(lo, hi, 2.0 * self.h, dims, CELLS_PER_SUPPORT)
+        self.gravity_grid = self.grid.in_grid_order((0.0, 0.0, -fluid.gravity))
         self.rho_floor = fluid.rho0 if numerics.wall_density_floor else 0.0
         self.rho_min = numerics.rho_min_ratio * fluid.rho0
         self.rho_max = numerics.rho_max_ratio * fluid.rho0
@@ -63,16 +77,30 @@ class Simulation:
     def _rates(self) -> None:
         s, g, f, n = self.state, self.grid, self.fluid, self.numerics
         pressure_terms(s.n_active, s.rho, f.rho0, f.tait_b, f.gamma, f.sound_speed, s.p_over_rho2, s.sound)
-        n_moving = int(g.cell_start[g.ncells])
-        self.pair_interactions += fluid_rates(
-            0, n_moving, s.x, s.y, s.z, s.vx, s.vy, s.vz, s.rho, s.mass, s.kind, s.p_over_rho2, s.sound,
-            s.cell, g.cell_start, g.ncx, g.ncy, g.ncz, g.reach, self.h, self.sigma, n.alpha, f.gravity,
-            s.ax, s.ay, s.az, s.drho, s.visc_rate,
-        )
-        self.pair_interactions += wall_continuity(
-            n_moving, s.n_active, s.x, s.y, s.z, s.vx, s.vy, s.vz, s.mass,
-            s.cell, g.cell_start, g.ncx, g.ncy, g.ncz, g.reach, self.h, self.sigma, s.drho,
-        )
+        xyz = g.in_grid_order((s.x, s.y, s.z))
+        v = g.in_grid_order((s.vx, s.vy, s.vz))
+        a = g.in_grid_order((s.ax, s.ay, s.az))
+        if self.pair_loop == "gather":
+            n_moving = int(g.cell_start[g.ncells])
+            self.pair_interactions += fluid_rates(
+                0, n_moving, *xyz, *v, s.rho, s.mass, s.kind, s.p_over_rho2, s.sound,
+                s.cell, g.cell_start, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma, n.alpha,
+                *self.gravity_grid, *a, s.drho, s.visc_rate,
+            )
+            self.pair_interactions += wall_continuity(
+                n_moving, s.n_active, *xyz, *v, s.mass,
+                s.cell, g.cell_start, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma, s.drho,
+            )
+            return
+        slabs = plan_slabs(g.cell_start, g.n0 * g.n1, g.n2, g.reach, numba.get_num_threads())
+        clear_rates(s.n_active, *a, s.drho, s.visc_rate)
+        for colour in (0, 1):
+            self.pair_interactions += symmetric_rates(
+                slabs, colour, *xyz, *v, s.rho, s.mass, s.kind, s.p_over_rho2, s.sound,
+                s.cell, g.cell_start, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma, n.alpha,
+                *a, s.drho, s.visc_rate,
+            )
+        finish_rates(s.n_active, s.kind, *a, s.drho, s.visc_rate, *self.gravity_grid)
 
     def _args_state(self):
         s = self.state
@@ -122,8 +150,8 @@ class Simulation:
     def apply_shepard_filter(self) -> None:
         """Replace fluid densities by their Shepard-filtered values (seed Eqs. 6-7)."""
         s, g = self.state, self.grid
-        shepard_density(s.n_active, s.x, s.y, s.z, s.rho, s.mass, s.kind, s.cell, g.cell_start,
-                        g.ncx, g.ncy, g.ncz, g.reach, self.h, self.sigma, s.scratch)
+        shepard_density(s.n_active, *g.in_grid_order((s.x, s.y, s.z)), s.rho, s.mass, s.kind, s.cell,
+                        g.cell_start, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma, s.scratch)
         s.rho[: s.n_active] = s.scratch[: s.n_active]
 
     # ------------------------------------------------------------------ driving

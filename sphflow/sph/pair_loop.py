@@ -1,0 +1,201 @@
+"""The rates of seed Eqs. 2-3 as a symmetric pair loop: each i-j pair is evaluated once.
+
+The equations are those of :mod:`.equations` (continuity, momentum with Monaghan viscosity);
+only the loop differs. A pair's kernel gradient, v_ij . r_ij and viscous term are the same
+seen from i and from j, so one evaluation updates both (Newton's third law holds pair by
+pair):
+
+    drho_i += m_j v_ij.r_ij F_ij        drho_j += m_i v_ij.r_ij F_ij
+    a_i    -= m_j PV_ij F_ij r_ij       a_j    += m_i PV_ij F_ij r_ij
+
+with F_ij = (dW/dr)/r and PV_ij = P_i/rho_i^2 + P_j/rho_j^2 + Pi_ij. Compared with the gather
+loop this halves the candidate checks and the kernel evaluations.
+
+Which pairs: with the cell index c = c0 + n0 (c1 + n1 c2) (see neighbours), particle i in
+cell (c0, c1, c2) takes the sources in its *forward half-shell*: the cells at +-reach whose
+(c2, c1, c0) is lexicographically after its own, and, in its own cell, the moving particles
+stored after it. Moving particles take moving and wall sources; walls take moving sources
+only (wall-wall pairs do nothing: walls neither move nor see each other). Moving-wall pairs in
+the same cell are taken from the moving side. Every pair within 2h is then taken exactly once.
+
+Races: a destination in layer c2 writes to sources in layers c2..c2+reach only. The layers are
+grouped into slabs at least ``reach`` thick; even slabs run in parallel first, then odd slabs,
+so no two threads ever write the same particle (two slabs of one colour are separated by a
+whole slab of the other). Slabs are cut so that each holds about the same work, which keeps
+the threads balanced.
+
+Kinds: buffer particles act on others but take no rates (their motion is prescribed), walls
+take only the continuity rate; both are enforced by :func:`finish_rates`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .equations import ETA2_COEF
+from .kernels import grad_factor
+from .state import BUFFER, FLUID, WALL
+
+#: Work of a wall destination relative to a moving one when cutting slabs: walls only take
+#: moving sources and usually have few of them. Measured on the bench scene the balance is
+#: flat between 0.1 and 0.5.
+WALL_WEIGHT = 0.25
+
+
+def plan_slabs(cell_start: np.ndarray, layer_cells: int, n_layers: int, reach: int, n_threads: int) -> np.ndarray:
+    """Slab boundaries (layer indices, first 0, last n_layers) of about equal work.
+
+    Each slab is at least ``reach`` layers thick; aims at 4 slabs per thread per colour so that
+    the static split of each colour over the threads stays balanced.
+    """
+    bounds = np.arange(n_layers + 1) * layer_cells
+    ncells = layer_cells * n_layers
+    moving = np.diff(cell_start[bounds]).astype(np.float64)
+    walls = np.diff(cell_start[ncells + bounds]).astype(np.float64)
+    work = np.cumsum(moving + WALL_WEIGHT * walls)
+    total = work[-1] if n_layers else 0.0
+    n_slabs = max(1, min(n_layers // max(reach, 1), 8 * n_threads))
+    edges = [0]
+    for layer in range(n_layers):
+        thick_enough = layer + 1 - edges[-1] >= reach
+        if thick_enough and work[layer] >= total * len(edges) / n_slabs and layer + 1 < n_layers:
+            edges.append(layer + 1)
+    if n_layers - edges[-1] < reach and len(edges) > 1:
+        edges.pop()  # the last slab would be too thin: merge it into the one before
+    edges.append(n_layers)
+    return np.asarray(edges, dtype=np.int64)
+
+
+@njit(parallel=True, fastmath=True, cache=True)
+def symmetric_rates(
+    slab_edges, colour, x, y, z, vx, vy, vz, rho, mass, kind, p_over_rho2, sound,
+    cell, cell_start, n0, n1, n2, reach, h, sigma, alpha, ax, ay, az, drho, visc_rate,
+):
+    """Accumulate the pair sums of the slabs of one colour (0: even slabs, 1: odd slabs).
+
+    The accumulators must be zeroed before colour 0 (:func:`clear_rates`). Coordinates are in
+    the grid's axis order. Returns the number of ordered i-j contributions within the support
+    (a fluid-fluid pair counts 2, fluid-wall 2, fluid-buffer and wall-buffer 1), the count a
+    gather loop over the same pairs makes.
+    """
+    inv_h = 1.0 / h
+    support2 = 4.0 * h * h
+    eta2 = ETA2_COEF * h * h
+    tiny2 = 1e-12 * h * h
+    layer = n0 * n1
+    ncells = layer * n2
+    n_slabs = slab_edges.shape[0] - 1
+    n_pairs = 0
+    for k in prange((n_slabs - colour + 1) // 2):
+        slab = 2 * k + colour
+        first_layer, last_layer = slab_edges[slab], slab_edges[slab + 1]
+        count = 0
+        for block in range(2):  # 0: moving destinations, 1: wall destinations
+            base = block * ncells
+            for i in range(cell_start[base + first_layer * layer], cell_start[base + last_layer * layer]):
+                c = cell[i] - base
+                t = c // n0
+                c0, c1, c2 = c - t * n0, t % n1, t // n1
+                x_first, x_last = max(c0 - reach, 0), min(c0 + reach, n0 - 1)
+                x_i, y_i, z_i = x[i], y[i], z[i]
+                vx_i, vy_i, vz_i = vx[i], vy[i], vz[i]
+                rho_i, p_i, c_i, m_i = rho[i], p_over_rho2[i], sound[i], mass[i]
+                buffer_i = kind[i] == BUFFER
+                ax_i = 0.0
+                ay_i = 0.0
+                az_i = 0.0
+                drho_i = 0.0
+                visc_i = 0.0
+                # sources: moving particles for every destination, walls for moving ones
+                for source in range(2 - block):
+                    offset = source * ncells
+                    for zc in range(c2, min(c2 + reach, n2 - 1) + 1):
+                        for yc in range(max(c1 - reach, 0), min(c1 + reach, n1 - 1) + 1):
+                            if zc == c2 and yc < c1:
+                                continue
+                            row = offset + (zc * n1 + yc) * n0
+                            j_first = cell_start[row + x_first]
+                            if zc == c2 and yc == c1:  # own row: only what follows i
+                                if source == 0 and block == 0:
+                                    j_first = i + 1
+                                elif source == 1:  # walls of the own cell belong to the moving side
+                                    j_first = cell_start[row + c0]
+                                else:
+                                    j_first = cell_start[row + c0 + 1]
+                            for j in range(j_first, cell_start[row + x_last + 1]):
+                                dx = x_i - x[j]
+                                dy = y_i - y[j]
+                                dz = z_i - z[j]
+                                r2 = dx * dx + dy * dy + dz * dz
+                                if r2 >= support2 or r2 < tiny2:
+                                    continue
+                                buffer_j = kind[j] == BUFFER
+                                if buffer_i and buffer_j:
+                                    continue
+                                count += 2 - int(buffer_i) - int(buffer_j)
+                                f = grad_factor(math.sqrt(r2), inv_h, sigma)
+                                v_dot_r = (vx_i - vx[j]) * dx + (vy_i - vy[j]) * dy + (vz_i - vz[j]) * dz
+                                mu = h * v_dot_r / (r2 + eta2)
+                                pressure_viscous = p_i + p_over_rho2[j]
+                                if v_dot_r < 0.0:
+                                    pressure_viscous -= alpha * (c_i + sound[j]) * mu / (rho_i + rho[j])
+                                m_j = mass[j]
+                                s_j = m_i * pressure_viscous * f
+                                ax[j] += s_j * dx
+                                ay[j] += s_j * dy
+                                az[j] += s_j * dz
+                                drho[j] += m_i * v_dot_r * f
+                                drho_i += m_j * v_dot_r * f
+                                s_i = m_j * pressure_viscous * f
+                                ax_i -= s_i * dx
+                                ay_i -= s_i * dy
+                                az_i -= s_i * dz
+                                abs_mu = abs(mu)
+                                visc_i = max(visc_i, abs_mu)
+                                visc_rate[j] = max(visc_rate[j], abs_mu)
+                ax[i] += ax_i
+                ay[i] += ay_i
+                az[i] += az_i
+                drho[i] += drho_i
+                visc_rate[i] = max(visc_rate[i], visc_i)
+        n_pairs += count
+    return n_pairs
+
+
+@njit(parallel=True, cache=True)
+def clear_rates(n, ax, ay, az, drho, visc_rate):
+    """Zero the accumulators of the first n particles."""
+    for i in prange(n):
+        ax[i] = 0.0
+        ay[i] = 0.0
+        az[i] = 0.0
+        drho[i] = 0.0
+        visc_rate[i] = 0.0
+
+
+@njit(parallel=True, cache=True)
+def finish_rates(n, kind, ax, ay, az, drho, visc_rate, g0, g1, g2):
+    """Add the body force to fluid; zero what buffer particles and walls must not take.
+
+    (g0, g1, g2) is the gravity acceleration in the grid's axis order [m/s^2].
+    """
+    for i in prange(n):
+        k = kind[i]
+        if k == FLUID:
+            ax[i] += g0
+            ay[i] += g1
+            az[i] += g2
+        elif k == WALL:
+            ax[i] = 0.0
+            ay[i] = 0.0
+            az[i] = 0.0
+            visc_rate[i] = 0.0
+        else:
+            ax[i] = 0.0
+            ay[i] = 0.0
+            az[i] = 0.0
+            drho[i] = 0.0
+            visc_rate[i] = 0.0

@@ -1,0 +1,91 @@
+"""The symmetric pair loop against the gather loop it replaces, and its slab plan.
+
+The two loops evaluate the same pair terms in different orders, so their rates may differ only
+by floating-point round-off. Tolerance: 1e-10 of the largest magnitude of each rate; summing
+~40 terms in another order moves a double by ~1e-15 relative, while a missed or doubled pair,
+a sign error on j's share or a race between threads moves it by at least one pair term, which
+is ~1e-2 of the largest rate (there are at most ~40 terms per particle). With 2 numba threads
+(CI has 2 cores) the test also sees a race if the slab colouring lets two threads write one
+particle.
+"""
+
+import numba
+import numpy as np
+import pytest
+
+from sphflow.api import build_simulation
+from sphflow.config import FluidConfig, NumericsConfig, RunConfig, TimeConfig, validate
+from sphflow.scenes import DamBreak2D, DamBreakObstacle, PipeBend
+from sphflow.sph.pair_loop import plan_slabs
+from sphflow.sph.state import BUFFER, FLUID, WALL
+
+RATES = ("ax", "ay", "az", "drho", "visc_rate")
+
+
+def rates_of(sim, loop):
+    sim.pair_loop = loop
+    before = sim.pair_interactions
+    sim._rates()
+    n = sim.state.n_active
+    return {k: getattr(sim.state, k)[:n].copy() for k in RATES}, sim.pair_interactions - before
+
+
+def compare_loops(sim):
+    symmetric, pairs_symmetric = rates_of(sim, "symmetric")
+    gather, pairs_gather = rates_of(sim, "gather")
+    assert pairs_symmetric == pairs_gather > 0
+    for k in RATES:
+        scale = np.abs(gather[k]).max()
+        assert np.abs(symmetric[k] - gather[k]).max() <= 1e-10 * scale, k
+    return symmetric
+
+
+def stepped(config, steps):
+    sim, _ = build_simulation(validate(config))
+    for _ in range(steps):
+        sim.step()
+    return sim
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_pipe_bend_fluid_walls_and_buffer(threads):
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    config = RunConfig(
+        scene=PipeBend(upstream_length=0.3, downstream_length=0.2, gauge_distance=0.1),
+        numerics=NumericsConfig(dp=0.015), time=TimeConfig(t_end=0.1),
+    )
+    sim = stepped(config, 30)
+    kinds = sim.state.kind[: sim.state.n_active]
+    assert {FLUID, WALL, BUFFER} <= set(np.unique(kinds).tolist())
+    rates = compare_loops(sim)
+    # nothing acts on buffer particles, walls take only the continuity rate
+    assert not np.any(rates["ax"][kinds == BUFFER]) and not np.any(rates["drho"][kinds == BUFFER])
+    assert not np.any(rates["az"][kinds == WALL]) and np.any(rates["drho"][kinds == WALL])
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+
+
+def test_dam_break_2d():
+    sim = stepped(RunConfig(scene=DamBreak2D(), numerics=NumericsConfig(dp=0.146 / 20), time=TimeConfig(t_end=0.1)), 50)
+    compare_loops(sim)
+
+
+def test_obstacle_scene_in_motion():
+    config = RunConfig(scene=DamBreakObstacle(), fluid=FluidConfig(),
+                       numerics=NumericsConfig(dp=0.025, alpha=0.1), time=TimeConfig(t_end=1.0))
+    sim = stepped(config, 40)
+    assert sim.grid.axes[2] == 0  # the tank is longest along x: slabs are cut across x
+    compare_loops(sim)
+
+
+def test_slab_plan_covers_all_layers_with_thick_slabs():
+    rng = np.random.default_rng(3)
+    for n_layers, reach, threads in [(134, 2, 2), (7, 2, 4), (3, 2, 2), (1, 2, 1), (50, 3, 8)]:
+        layer_cells = 6
+        ncells = layer_cells * n_layers
+        counts = rng.integers(0, 5, 2 * ncells)
+        counts[: ncells // 3] = 0  # an empty stretch, as upstream of a dam-break front
+        cell_start = np.concatenate([[0], np.cumsum(counts), [counts.sum()]]).astype(np.int32)
+        edges = plan_slabs(cell_start, layer_cells, n_layers, reach, threads)
+        assert edges[0] == 0 and edges[-1] == n_layers
+        thickness = np.diff(edges)
+        assert np.all(thickness >= min(reach, n_layers)), (n_layers, reach, edges)
