@@ -21,7 +21,7 @@ import numpy as np
 from .api import build_simulation
 from .config import RunConfig, run_id, to_dict, validate
 from .diagnostics.classify import FLOW_CLASSES, UNSTABLE, classify
-from .diagnostics.loss import bend_loss, cv_rmse, profile_at, read_reference_profile
+from .diagnostics.loss import bend_loss, profile_cv_rmse, read_reference_profile
 from .diagnostics.steady import SteadyDetector
 from .io.runfile import build_run_dataset, write_run_file
 from .sph.simulation import NumericalFailure
@@ -149,7 +149,7 @@ def run_one(config: RunConfig, run_path, log_path=None, reference_profile=None,
     run_path = Path(run_path)
     reference = read_reference_profile(reference_profile) if reference_profile else None
     started = _time.perf_counter()
-    sim, setup = build_simulation(config)
+    sim, setup = build_simulation(config, allow_unsafe=allow_unsafe)
     if "probe" not in setup.info:
         raise ValueError(f"scene {config.scene.name!r} has no section probes; run_one needs a conduit scene "
                          f"(pipe_bend or straight_pipe)")
@@ -221,7 +221,9 @@ def _results_dataset(config, setup, sim, recorder, failure, reference, reference
     cv = math.nan
     if reference is not None and flow_class != UNSTABLE:
         axis, positions, z_ref = reference
-        cv = cv_rmse(profile_at(axis, positions, recorder.theta, recorder.s, mean_surface[:, 0]), z_ref)
+        cv, why = profile_cv_rmse(axis, positions, z_ref, recorder.theta, recorder.s, mean_surface[:, 0])
+        if why:
+            evidence["cv_rmse"] = why
     results = {"flow_class": int(flow_class), "beta": beta, "xi": xi, "cv_rmse": cv,
                "steady_from": float(arrays["time"][steady.start]) if steady is not None else math.nan,
                "gauge_depth_mean": gauge_mean, "discharge_mean": discharge_mean}

@@ -22,17 +22,24 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any, Mapping
 
-from .config import (ConfigError, FluidConfig, NumericsConfig, OutputConfig, RunConfig, TimeConfig,
-                     dataclass_from_mapping, validate, with_overrides)
+from .config import (SCHEMA_VERSION, ConfigError, FluidConfig, NumericsConfig, OutputConfig, RunConfig,
+                     TimeConfig, dataclass_from_mapping, validate, with_overrides)
 
 GROUPS = {"fluid": FluidConfig, "numerics": NumericsConfig, "time": TimeConfig, "output": OutputConfig}
 
 
 def config_from_mapping(data: Mapping[str, Any], where: str = "scene file") -> RunConfig:
-    """Build (but do not validate) a RunConfig from scene-file data."""
+    """Build (but do not validate) a RunConfig from scene-file data.
+
+    Also takes the ``parameters`` a run file saves (:func:`sphflow.config.to_dict`), whose
+    ``schema_version`` must be this package's.
+    """
     from .scenes import SCENES
 
-    unknown = set(data) - {"scene", *GROUPS}
+    if "schema_version" in data and data["schema_version"] != SCHEMA_VERSION:
+        raise ConfigError(f"{where}: schema_version = {data['schema_version']!r} is out of range: "
+                          f"allowed {SCHEMA_VERSION!r} (this sphflow)")
+    unknown = set(data) - {"scene", "schema_version", *GROUPS}
     if unknown:
         raise ConfigError(f"{where}: unknown table(s) {', '.join(sorted(unknown))}; "
                           f"known: scene, {', '.join(GROUPS)}")

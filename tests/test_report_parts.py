@@ -38,11 +38,17 @@ def test_cv_rmse_is_seed_equation_13():
     assert cv_rmse(z, z_ref) == pytest.approx(1.0 / 4.5)  # sqrt(8/8) / (36/8)
     assert math.isnan(cv_rmse(z[:7], z_ref))
     assert math.isnan(cv_rmse(np.r_[z[:7], np.nan], z_ref))
-    value, why = cv_rmse_against(BEND_THETA, np.full(8, 2.0), np.array([0.0, 45.0]), np.array([1.0, 3.0]))
-    z_interp = 1.0 + BEND_THETA / 22.5
-    assert why == "" and value == pytest.approx(cv_rmse(np.full(8, 2.0), z_interp))
-    value, why = cv_rmse_against(BEND_THETA, np.full(8, 2.0), np.array([10.0, 45.0]), np.array([1.0, 3.0]))
-    assert math.isnan(value) and "does not cover" in why
+    # Eq. 13 sums over the reference's points: the run's profile is read there (linear in theta)
+    run_z = 1.0 + BEND_THETA / 20.0
+    ref_theta, ref_z = np.array([10.0, 30.0]), np.array([1.0, 3.0])
+    value, why = cv_rmse_against(BEND_THETA, run_z, ref_theta, ref_z)
+    assert why == "" and value == pytest.approx(cv_rmse(1.0 + ref_theta / 20.0, ref_z))  # [1.5, 2.5] vs [1, 3]
+    value, why = cv_rmse_against(BEND_THETA, run_z, np.array([0.0, 30.0]), ref_z)  # 0 deg is before the first section
+    assert math.isnan(value) and "beyond the run's sections" in why
+    gap = run_z.copy()
+    gap[3] = np.nan  # a dry section between the two reference points is not bridged
+    value, why = cv_rmse_against(BEND_THETA, gap, np.array([20.0, 30.0]), ref_z)
+    assert math.isnan(value) and "missing" in why
 
 
 def test_finest_run_is_the_reference_without_measurement(tmp_path):
@@ -59,7 +65,7 @@ def test_finest_run_is_the_reference_without_measurement(tmp_path):
 
 def test_measurement_reference_is_named_and_used(tmp_path):
     csv = tmp_path / "measured_inner.csv"
-    pd.DataFrame({"theta_deg": [0.0, 45.0], "z_m": [0.08, 0.08]}).to_csv(csv, index=False)
+    pd.DataFrame({"theta_deg": [10.0, 35.0], "z_m": [0.08, 0.08]}).to_csv(csv, index=False)
     attrs = {"reference": "measurement (Kolarevic et al. 2015, inner wall)", "reference_profile": str(csv)}
     case = "calibration"
     rows = [_row("m0", parameters(dp=0.0045), 1, 22.0, 0.1, case, cv=0.085, attrs=attrs),

@@ -45,24 +45,56 @@ def read_reference_profile(path) -> tuple[str, np.ndarray, np.ndarray]:
 
 
 def cv_rmse(simulated: np.ndarray, measured: np.ndarray) -> float:
-    """Seed Eq. 13; NaN if any simulated point is missing (a dry wall band)."""
+    """Seed Eq. 13; NaN if a point is missing on either side, the shapes differ or the mean is 0."""
     simulated = np.asarray(simulated, dtype=np.float64)
     measured = np.asarray(measured, dtype=np.float64)
-    if simulated.shape != measured.shape or len(measured) == 0 or not np.all(np.isfinite(simulated)):
+    if simulated.shape != measured.shape or len(measured) == 0:
         return math.nan
-    n = len(measured)
-    return float(np.sqrt(np.sum((simulated - measured) ** 2) / n) / (np.sum(measured) / n))
+    if not (np.all(np.isfinite(simulated)) and np.all(np.isfinite(measured))):
+        return math.nan
+    mean = float(np.mean(measured))
+    if mean == 0.0:
+        return math.nan
+    return float(np.sqrt(np.mean((simulated - measured) ** 2)) / mean)
 
 
 def profile_at(axis: str, positions: np.ndarray, theta_deg: np.ndarray, s: np.ndarray,
                inner_elevation: np.ndarray) -> np.ndarray:
-    """The run's inner-wall elevation interpolated at the reference positions (NaN outside)."""
-    coord = theta_deg if axis == "theta_deg" else s
-    ok = np.isfinite(coord) & np.isfinite(inner_elevation)
-    if ok.sum() < 2:
+    """The run's inner-wall elevation interpolated linearly at the reference positions.
+
+    NaN outside the run's sections and next to a section without a value (a dry wall band, or
+    no steady window): the profile is never bridged across a gap.
+    """
+    coord = np.asarray(theta_deg if axis == "theta_deg" else s, dtype=np.float64)
+    z = np.asarray(inner_elevation, dtype=np.float64)
+    positions = np.asarray(positions, dtype=np.float64)
+    placed = np.isfinite(coord)
+    if placed.sum() < 2:
         return np.full(len(positions), np.nan)
-    order = np.argsort(coord[ok])
-    xs, ys = coord[ok][order], inner_elevation[ok][order]
-    out = np.interp(positions, xs, ys)
-    out[(positions < xs[0]) | (positions > xs[-1])] = np.nan
+    order = np.argsort(coord[placed], kind="stable")
+    xs, ys = coord[placed][order], z[placed][order]
+    gap = ~np.isfinite(ys)
+    out = np.interp(positions, xs, np.where(gap, 0.0, ys))
+    next_to_gap = np.interp(positions, xs, gap.astype(np.float64)) > 0.0
+    out[next_to_gap | (positions < xs[0]) | (positions > xs[-1])] = np.nan
     return out
+
+
+def profile_cv_rmse(axis: str, positions: np.ndarray, z_ref: np.ndarray, theta_deg: np.ndarray, s: np.ndarray,
+                    inner_elevation: np.ndarray) -> tuple[float, str]:
+    """(CV(RMSE), reason): seed Eq. 13 at the reference points, the run's profile read there.
+
+    The reason is empty when the value is finite and says why it is NaN otherwise.
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    if len(positions) == 0:
+        return math.nan, "reference profile has no points"
+    simulated = profile_at(axis, positions, theta_deg, s, inner_elevation)
+    if not np.all(np.isfinite(simulated)):
+        coord = np.asarray(theta_deg if axis == "theta_deg" else s, dtype=np.float64)
+        coord = coord[np.isfinite(coord)]
+        if coord.size < 2 or np.any((positions < coord.min()) | (positions > coord.max())):
+            return math.nan, f"reference points ({axis}) reach beyond the run's sections"
+        return math.nan, "the run's steady mean profile is missing (dry wall band or never steady) next to a reference point"
+    value = cv_rmse(simulated, z_ref)
+    return value, "" if math.isfinite(value) else "reference profile has missing values or a zero mean"

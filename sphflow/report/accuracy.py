@@ -31,34 +31,23 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from ..diagnostics.loss import cv_rmse, profile_cv_rmse
 from .collect import Study
 from .profiles import bend_profile, read_reference_profile, reference_profile_path
 
 
-def cv_rmse(z: np.ndarray, z_ref: np.ndarray) -> float:
-    """Seed Eq. 13 over the n paired sections; NaN if any pair is missing or the mean is 0."""
-    z, z_ref = np.asarray(z, dtype=float), np.asarray(z_ref, dtype=float)
-    if z.size == 0 or z.shape != z_ref.shape or not (np.isfinite(z).all() and np.isfinite(z_ref).all()):
-        return math.nan
-    mean_ref = z_ref.mean()
-    if mean_ref == 0:
-        return math.nan
-    return float(np.sqrt(np.mean((z - z_ref) ** 2)) / mean_ref)
-
-
 def cv_rmse_against(theta: np.ndarray, z: np.ndarray, ref_theta: np.ndarray, ref_z: np.ndarray):
-    """(CV(RMSE), reason): the reference interpolated linearly by theta onto the run's sections."""
+    """(CV(RMSE), reason) of a run's inner-wall profile (theta, z) against a reference one.
+
+    Seed Eq. 13 at the reference's valid points, the run read there by the runner's own
+    :func:`sphflow.diagnostics.loss.profile_cv_rmse`, so a run file and a report agree.
+    """
     if theta.size == 0:
         return math.nan, "run file has no bend sections with a steady mean profile"
     ok = np.isfinite(ref_theta) & np.isfinite(ref_z)
     if ok.sum() < 2:
         return math.nan, "reference profile has fewer than 2 valid points"
-    z_ref = np.interp(theta, ref_theta[ok], ref_z[ok], left=np.nan, right=np.nan)
-    if not np.isfinite(z).all():
-        return math.nan, "run's steady mean profile is missing at some bend section (dry or never steady)"
-    if not np.isfinite(z_ref).all():
-        return math.nan, "reference profile does not cover every bend section's theta"
-    return cv_rmse(z, z_ref), ""
+    return profile_cv_rmse("theta_deg", ref_theta[ok], ref_z[ok], theta, theta, z)
 
 
 @dataclass

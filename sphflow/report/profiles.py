@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
+from ..diagnostics import loss
 from .figures import SavedFigure, new_figure, save_figure
 
 
@@ -51,18 +52,19 @@ def reference_profile_path(ds: xr.Dataset, run_path: str | Path, study_folder: P
 
 
 def read_reference_profile(path: Path) -> tuple[np.ndarray, np.ndarray] | str:
-    """(theta [degree], z [m]) from a ``theta_deg,z_m`` CSV, or a string saying what is wrong."""
-    if not path.exists():
-        return f"reference profile {path} does not exist"
+    """(theta [degree], z [m]) from a ``theta_deg,z_m`` CSV, or a string saying what is wrong.
+
+    The file is read by the runner's reader (:func:`sphflow.diagnostics.loss.read_reference_profile`);
+    the report draws and scores bend profiles, so an ``s_m,z_m`` file is reported, not used.
+    """
     try:
-        frame = pd.read_csv(path)
-    except Exception as err:  # noqa: BLE001 - reported to the reader, not raised
-        return f"reference profile {path} cannot be read ({err})"
-    missing = [c for c in ("theta_deg", "z_m") if c not in frame]
-    if missing:
-        return f"reference profile {path} lacks column(s) {', '.join(missing)} (need theta_deg,z_m)"
-    frame = frame.sort_values("theta_deg")
-    return frame["theta_deg"].to_numpy(float), frame["z_m"].to_numpy(float)
+        axis, positions, z = loss.read_reference_profile(path)
+    except (ValueError, OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
+        return str(err)
+    if axis != "theta_deg":
+        return f"reference profile {path} is given along s_m; the report compares bend profiles by theta_deg"
+    order = np.argsort(positions, kind="stable")
+    return positions[order], z[order]
 
 
 def plot_profile(ax, ds: xr.Dataset, title: str, reference=None, diameter: float = math.nan,

@@ -1,0 +1,100 @@
+"""One real run end to end through run_one: the file, its configuration, failures as results.
+
+The runs are tiny (a 0.3 m + 45 degree + 0.2 m pipe bend at dp = 20 mm, 0.3 s), so only
+bookkeeping is asserted here, not physics: the physics of the probes and the classification
+are checked by the calibration runs (README, "Verification"). Tolerances: the CV(RMSE) stored
+by the runner must equal the one recomputed from the run file's own profile to 1e-12 (the
+same numbers through the same function); discharge and counts are exact.
+"""
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sphflow.config import ConfigError, FluidConfig, NumericsConfig, RunConfig, TimeConfig, run_id
+from sphflow.diagnostics.loss import profile_cv_rmse
+from sphflow.io.runfile import read_run_file
+from sphflow.runner import run_one
+from sphflow.scenefile import config_from_mapping
+from sphflow.scenes import PipeBend
+
+
+def tiny_bend(**numerics):
+    return RunConfig(
+        scene=PipeBend(upstream_length=0.3, downstream_length=0.2, gauge_distance=0.1, h0_over_D=0.6, froude=3.0),
+        fluid=FluidConfig(sound_speed=35.0),
+        numerics=NumericsConfig(dp=0.02, **numerics),
+        time=TimeConfig(t_end=0.3, output_interval=0.01, stop_when_steady=False),
+    )
+
+
+@pytest.fixture(scope="module")
+def reference_csv(tmp_path_factory):
+    path = tmp_path_factory.mktemp("ref") / "inner.csv"
+    pd.DataFrame({"theta_deg": [10.0, 20.0, 30.0, 40.0], "z_m": [0.09, 0.095, 0.1, 0.1]}).to_csv(path, index=False)
+    return path
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory, reference_csv):
+    folder = tmp_path_factory.mktemp("run")
+    config = tiny_bend()
+    flow_class = run_one(config, folder / "run.nc", log_path=folder / "run.log", reference_profile=reference_csv)
+    return config, folder, flow_class
+
+
+def test_run_file_holds_the_resolved_configuration_and_results(tiny_run):
+    config, folder, flow_class = tiny_run
+    ds = read_run_file(folder / "run.nc")
+    assert ds.attrs["status"] == "complete" and ds.attrs["run_id"] == run_id(config)
+    assert flow_class in ("no_turning", "helical", "choking", "unstable")
+    # the saved configuration rebuilds the same run: same run_id, so the same content address
+    saved = json.loads(ds.attrs["parameters"])
+    assert run_id(config_from_mapping(saved, "run file")) == run_id(config)
+    assert ds["time"].size >= 25 and float(ds["time"][-1]) == pytest.approx(0.3, abs=0.011)
+    # 0.3 s is too short to become steady: the steady means are then NaN, never a number made
+    # from an unsteady window, and the classification says it was made without a steady window
+    steady = math.isfinite(float(ds["steady_from"]))
+    assert steady == math.isfinite(float(ds["gauge_depth_mean"])) == math.isfinite(float(ds["discharge_mean"]))
+    assert json.loads(ds.attrs["classification_evidence"])["steady"] is steady
+    summary = json.loads((folder / "run.log").read_text())
+    assert summary["run_id"] == run_id(config) and summary["steps"] == int(ds.attrs["steps"]) > 0
+
+
+def test_stored_cv_rmse_is_eq13_of_the_stored_profile(tiny_run, reference_csv):
+    _, folder, flow_class = tiny_run
+    ds = read_run_file(folder / "run.nc")
+    ref = pd.read_csv(reference_csv)
+    inner = ds["mean_surface_elevation"].sel(side="inner").values
+    expected, why = profile_cv_rmse("theta_deg", ref.theta_deg.values, ref.z_m.values,
+                                    ds["theta"].values, ds["s"].values, inner)
+    stored = float(ds["cv_rmse"])
+    if math.isnan(expected):
+        assert math.isnan(stored) and why
+    else:
+        assert stored == pytest.approx(expected, rel=1e-12, abs=1e-15)
+
+
+def test_numerical_failure_is_an_unstable_result(tmp_path):
+    # c0 = 3 m/s against a 3 m/s inflow breaks weak compressibility: the run must end as a
+    # classified result with a reason, not an exception, and its file must be written.
+    config = tiny_bend()
+    config = RunConfig(scene=config.scene, fluid=FluidConfig(sound_speed=3.0), numerics=config.numerics,
+                       time=config.time)
+    flow_class = run_one(config, tmp_path / "bad.nc", allow_unsafe=("fluid.sound_speed",))
+    ds = read_run_file(tmp_path / "bad.nc")
+    assert flow_class == "unstable" and ds.attrs["failure_reason"]
+    for name in ("beta", "xi", "cv_rmse"):
+        assert math.isnan(float(ds[name]))  # no number is made up for a failed run
+
+
+def test_bad_input_is_refused_before_anything_is_written(tmp_path):
+    target = tmp_path / "run.nc"
+    target.write_bytes(b"an earlier result")
+    bad = RunConfig(scene=PipeBend(h0_over_D=1.2), numerics=NumericsConfig(dp=0.02), time=TimeConfig(t_end=0.3))
+    with pytest.raises(ConfigError, match=r"scene.h0_over_D = 1.2 .*allowed"):
+        run_one(bad, target, log_path=tmp_path / "run.log")
+    assert target.read_bytes() == b"an earlier result" and not (tmp_path / "run.log").exists()
