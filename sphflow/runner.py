@@ -106,8 +106,11 @@ class Recorder:
         t = self.config.time
         if t.stop_when_steady and self.detector.steady_at is not None and sim.time >= self.earliest_stop:
             return True
+        # Leaks are counted at the samples only: locating every fluid particle each step would
+        # cost more than the step itself on small scenes.
+        leaked = self.samples["leaked_particles"]
         entered = max(self.setup.info["inflow"].entered + self.initial_fluid, 1)
-        return self.leaked(sim) > 0.05 * entered  # hopeless; classify() will call it unstable
+        return bool(leaked) and leaked[-1] > 0.05 * entered  # hopeless; classify() will call it unstable
 
     def arrays(self) -> dict[str, np.ndarray]:
         out = {}
