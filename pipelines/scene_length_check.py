@@ -1,12 +1,12 @@
-"""Does the shortened, prefilled pipe-bend scene reproduce the full one?
+"""Do the shortened, prefilled pipe-bend scenes reproduce the full one?
 
     python pipelines/scene_length_check.py [--out results] [--tolerance-dp 3]
 
 Runs studies/scene_length.toml (complete runs are reused, as with ``sphflow sweep``), then
-compares its two runs on the bend: the steady mean surface elevation on the outer and the
-inner wall at every bend section, the flow class, beta and the gauge depth. Writes
-``<out>/scene_length/comparison.csv`` and ``comparison.png`` and prints the largest
-difference in units of dp. Exit status 1 when a wall differs by more than the tolerance
+compares each shortened case with the case ``full`` on the bend: the steady mean surface
+elevation on the outer and the inner wall at every bend section, the flow class, beta and the
+gauge depth. Writes ``<out>/scene_length/comparison_<case>.csv`` and ``.png`` and prints the
+largest difference in units of dp. Exit status 1 when a wall differs by more than the tolerance
 (default 3 dp: a wall elevation is the top of a band of particles, so each run's mean is
 known to about 1 dp, and a difference of two such means to about 2 dp) or the classes differ.
 """
@@ -74,33 +74,34 @@ def main(argv=None) -> int:
     runs = {spec.label: spec for spec in study.runs}
     folder = Path(args.out) / study.name
     datasets = {}
-    for label in ("shortened", "full"):
-        path = folder / "runs" / f"{runs[label].run_id}.nc"
+    for label, spec in runs.items():
+        path = folder / "runs" / f"{spec.run_id}.nc"
         if not path.exists():
-            print(f"run {label} ({runs[label].run_id}) did not complete; see {folder / 'logs'}", file=sys.stderr)
+            print(f"run {label} ({spec.run_id}) did not complete; see {folder / 'logs'}", file=sys.stderr)
             return 1
         datasets[label] = read_run_file(path)
-    dp = runs["full"].config.numerics.dp
-    diameter = runs["full"].config.scene.diameter
-    table = compare(datasets["shortened"], datasets["full"], dp)
-    table.to_csv(folder / "comparison.csv", index=False)
-    plot(table, diameter, folder / "comparison.png")
-
-    worst = {side: float(np.nanmax(np.abs(table[f"{side}_difference_dp"]))) for side in ("outer", "inner")}
-    missing = {side: int(np.count_nonzero(~np.isfinite(table[f"{side}_difference_dp"]))) for side in ("outer", "inner")}
     for label, ds in datasets.items():
         print(f"{label:9s}  class {FLOW_CLASSES[int(ds['flow_class'])]:10s}  beta {float(ds['beta']):5.1f} deg  "
               f"gauge depth {float(ds['gauge_depth_mean']):.4f} m  steady from {float(ds['steady_from']):.2f} s  "
               f"wall time {float(ds.attrs['wall_time_s']):.0f} s")
-    for side in ("outer", "inner"):
-        print(f"{side} wall: largest |shortened - full| = {worst[side]:.2f} dp over {len(table)} bend sections"
-              + (f" ({missing[side]} without a steady value)" if missing[side] else ""))
-    print(f"wrote {folder / 'comparison.csv'} and {folder / 'comparison.png'}")
-    same_class = int(datasets["shortened"]["flow_class"]) == int(datasets["full"]["flow_class"])
-    ok = same_class and all(math.isfinite(w) and w <= args.tolerance_dp for w in worst.values())
-    print(("PASS" if ok else "FAIL") + f": tolerance {args.tolerance_dp:g} dp, same flow class: {same_class}")
+    dp = runs["full"].config.numerics.dp
+    diameter = runs["full"].config.scene.diameter
+    ok = True
+    for label in (name for name in runs if name != "full"):
+        table = compare(datasets[label], datasets["full"], dp)
+        table.to_csv(folder / f"comparison_{label}.csv", index=False)
+        plot(table, diameter, folder / f"comparison_{label}.png")
+        worst = {side: float(np.nanmax(np.abs(table[f"{side}_difference_dp"]))) for side in ("outer", "inner")}
+        missing = {side: int(np.count_nonzero(~np.isfinite(table[f"{side}_difference_dp"]))) for side in worst}
+        for side in ("outer", "inner"):
+            print(f"{label} vs full, {side} wall: largest difference {worst[side]:.2f} dp over {len(table)} bend "
+                  f"sections" + (f" ({missing[side]} without a steady value)" if missing[side] else ""))
+        same_class = int(datasets[label]["flow_class"]) == int(datasets["full"]["flow_class"])
+        passed = same_class and all(math.isfinite(w) and w <= args.tolerance_dp for w in worst.values())
+        print(("PASS" if passed else "FAIL") + f" {label}: tolerance {args.tolerance_dp:g} dp, same flow class: "
+              f"{same_class}; wrote {folder / f'comparison_{label}.csv'} and .png")
+        ok = ok and passed
     return 0 if ok else 1
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -40,8 +40,8 @@ from .kernels import grad_factor
 from .state import BUFFER, FLUID, WALL
 
 #: Work of a wall destination relative to a moving one when cutting slabs: walls only take
-#: moving sources and usually have few of them. Measured on the bench scene the balance is
-#: flat between 0.1 and 0.5.
+#: moving sources and usually have few of them. An estimate: on the bench scene no value
+#: between 0.1 and 1.0 was measurably better, within that machine's run-to-run noise.
 WALL_WEIGHT = 0.25
 
 
