@@ -121,6 +121,14 @@ def test_stability_outcomes_and_combinations():
     assert combos.loc[("0", "35"), ["stable", "failed", "runs"]].tolist() == [1, 1, 2]
     assert combos.loc[("0", "0"), "reasons"] == "density blow-up"
     assert combos.loc[("0", "35"), "fluid.sound_speed"] == "–"  # not in these runs' parameters
+    # no steady_from column: every stable run counts as never steady, never as steady
+    assert combos.loc[("0", "35"), ["not_steady", "classes"]].tolist() == [1, "helical"]
+    runs["steady_from"] = [np.nan, np.nan, np.nan, 0.6]
+    runs.loc[3, "numerics.alpha"] = 0.0
+    runs.loc[3, "numerics.shepard_every"] = 35  # now three runs share the baseline setting
+    combos = combinations(runs).set_index(["numerics.alpha", "numerics.shepard_every"])
+    assert combos.loc[("0", "35"), ["runs", "stable", "not_steady", "classes"]].tolist() == \
+        [3, 2, 1, "no_turning, helical"]
 
 
 def test_inflow_snapshots_load_and_plot(tmp_path):

@@ -8,7 +8,11 @@ every study out over those five settings, read from the run's ``parameters`` JSO
 
 Outcome per run: **stable** (complete, flow class 0-2), **unstable** (flow class 3: the run
 finished but the stability detectors flagged it) or **failed** (no complete run file:
-crashed, missing or unreadable). ``failure_reason`` says why.
+crashed, missing or unreadable). ``failure_reason`` says why. The table also counts the
+stable runs that never became steady (no steady window before t_end, so no steady means) and
+names the flow classes the stable runs ended in: a setting can run without failing and still
+turn the flow into something else (for example choking when the inflow column touches the
+wall).
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..diagnostics.classify import FLOW_CLASSES
 from .figures import SavedFigure, new_figure, save_figure
 from .tables import Column, Table
 
@@ -68,6 +73,11 @@ def combinations(runs: pd.DataFrame) -> pd.DataFrame:
         for name in OUTCOMES:
             rec[name] = int((group["outcome"] == name).sum())
         rec["runs"] = len(group)
+        stable = group[group["outcome"] == "stable"]
+        steady_from = stable["steady_from"] if "steady_from" in stable else pd.Series(math.nan, index=stable.index)
+        rec["not_steady"] = int(steady_from.isna().sum())
+        classes = stable["flow_class"].dropna().astype(int) if "flow_class" in stable else pd.Series([], dtype=int)
+        rec["classes"] = ", ".join(FLOW_CLASSES[c] for c in sorted(set(classes)) if 0 <= c < len(FLOW_CLASSES))
         reasons = sorted({r for r in group["failure_reason"].fillna("") if r})
         rec["reasons"] = "; ".join(reasons)
         out.append(rec)
@@ -77,11 +87,14 @@ def combinations(runs: pd.DataFrame) -> pd.DataFrame:
 def stability_table(runs: pd.DataFrame) -> Table:
     combos = combinations(runs)
     columns = [Column(p, label, latex) for p, (label, latex, _) in PARAMETERS.items()]
-    columns += [Column("runs", "runs"), Column("stable", "stable"), Column("unstable", "unstable"),
-                Column("failed", "failed"), Column("reasons", "failure reason(s)", empty="")]
+    columns += [Column("runs", "runs"), Column("stable", "stable"),
+                Column("not_steady", "of which never steady"), Column("classes", "flow class(es)", empty=""),
+                Column("unstable", "unstable"), Column("failed", "failed"),
+                Column("reasons", "failure reason(s)", empty="")]
     rows = [{k: (v if v != "–" else None) for k, v in rec.items()} for rec in combos.to_dict("records")]
     return Table(name="stability", caption="Stability of every run by numerical setting (all studies). "
-                 "stable: complete with flow class 0-2; unstable: flow class 3; failed: no complete run file.",
+                 "stable: complete with flow class 0-2 (never steady: no steady window before t_end); "
+                 "unstable: flow class 3; failed: no complete run file.",
                  columns=columns, rows=rows,
                  notes=["A – in a parameter column means the run's parameters JSON does not hold it."]
                  if any(r[p] is None for r in rows for p in PARAMETERS) else [])
