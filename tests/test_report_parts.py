@@ -121,6 +121,11 @@ def test_stability_outcomes_and_combinations():
     assert combos.loc[("0", "35"), ["stable", "failed", "runs"]].tolist() == [1, 1, 2]
     assert combos.loc[("0", "0"), "reasons"] == "density blow-up"
     assert combos.loc[("0", "35"), "fluid.sound_speed"] == "–"  # not in these runs' parameters
+    # one-at-a-time settings, one run each: the baseline is each parameter's most common value
+    one_each = pd.DataFrame({"status": ["complete"] * 3, "flow_class": [1, 1, 1], "failure_reason": [""] * 3,
+                             "numerics.courant": [0.3, 0.9, 0.3], "fluid.sound_speed": [15.0, 30.0, 30.0]})
+    one_combos = combinations(one_each)
+    assert setting_labels(one_combos, reference_setting(one_combos)) == ["c0 = 15 m/s", "Courant = 0.9", "baseline"]
     # no steady_from column: every stable run counts as never steady, never as steady
     assert combos.loc[("0", "35"), ["not_steady", "classes"]].tolist() == [1, "helical"]
     runs["steady_from"] = [np.nan, np.nan, np.nan, 0.6]

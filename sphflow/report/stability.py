@@ -106,9 +106,12 @@ def _setting_text(p: str, value: str) -> str:
 
 
 def reference_setting(combos: pd.DataFrame) -> dict:
-    """The setting most runs share (the baseline the others deviate from)."""
-    best = combos.loc[combos["runs"].idxmax()]
-    return {p: best[p] for p in PARAMETERS}
+    """The baseline the others deviate from: per parameter, the value most runs share.
+
+    Taken parameter by parameter, so that a one-at-a-time study (each case changes one
+    setting) gets its real baseline even when every combination holds a single run.
+    """
+    return {p: combos.groupby(p, sort=False)["runs"].sum().idxmax() for p in PARAMETERS}
 
 
 def setting_labels(combos: pd.DataFrame, reference: dict) -> list[str]:
