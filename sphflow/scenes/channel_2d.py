@@ -15,12 +15,12 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..config import ConfigError, RunConfig
+from ..config import RunConfig
 from ..sph.eos import hydrostatic_density
 from ..sph.open_boundaries import BufferInflow, PlaneOutflow
 from ..sph.state import BUFFER, FLUID, GONE, WALL, ParticleState
 from .base import SceneSetup, check_positive, check_resolved, lattice, wall_layers
-from .conduit import buffer_slices
+from .conduit import buffer_slices, check_buffer_options
 
 
 @dataclass(frozen=True)
@@ -47,11 +47,7 @@ class Channel2D:
         check_positive("scene.column_depth", self.column_depth)
         check_resolved("scene.column_depth", self.column_depth, dp, cells=3)
         check_positive("scene.velocity", self.velocity, "m/s")
-        off = self.buffer_offset_dp
-        if not (isinstance(off, (int, float)) and math.isfinite(off) and 0.0 <= off <= 5.0):
-            raise ConfigError(f"scene.buffer_offset_dp = {off!r} is out of range: allowed [0, 5]")
-        if self.inflow_mode not in ("recycle", "preload"):
-            raise ConfigError(f"scene.inflow_mode = {self.inflow_mode!r} is out of range: allowed 'recycle' or 'preload'")
+        check_buffer_options(self.buffer_offset_dp, self.inflow_mode)
 
     def max_flow_speed(self, config: RunConfig) -> float:
         """Energy bound: the column's velocity head plus its fall onto the bottom."""

@@ -36,6 +36,15 @@ def buffer_slices(coef_h: float) -> int:
     return int(math.ceil(2.0 * coef_h)) + BUFFER_EXTRA_SLICES
 
 
+def check_buffer_options(offset_dp, mode) -> None:
+    """The buffer-zone inflow's own options, shared by every scene that has one."""
+    if not (isinstance(offset_dp, (int, float)) and math.isfinite(offset_dp) and 0.0 <= offset_dp <= 5.0):
+        raise ConfigError(f"scene.buffer_offset_dp = {offset_dp!r} is out of range: allowed [0, 5] "
+                          f"(delta_z = buffer_offset_dp * dp, >= 0)")
+    if mode not in ("recycle", "preload"):
+        raise ConfigError(f"scene.inflow_mode = {mode!r} is out of range: allowed 'recycle' or 'preload'")
+
+
 @dataclass(frozen=True)
 class ConduitInflow:
     """The inflow fields every conduit scene has (the scenes add their geometry)."""
@@ -85,12 +94,8 @@ def check_inflow_fields(scene, config: RunConfig) -> None:
         raise ConfigError(f"scene.froude = {froude!r} is out of range for h0/D = {h0_over_D}: allowed > "
                           f"{threshold:.4g}, where the flow becomes supercritical (classical Froude number "
                           f"V/sqrt(g A/b) = 1); the buffer-zone inflow is for supercritical flow")
+    check_buffer_options(scene.buffer_offset_dp, scene.inflow_mode)
     offset = scene.buffer_offset_dp
-    if not (isinstance(offset, (int, float)) and math.isfinite(offset) and 0.0 <= offset <= 5.0):
-        raise ConfigError(f"scene.buffer_offset_dp = {offset!r} is out of range: allowed [0, 5] "
-                          f"(delta_z = buffer_offset_dp * dp, >= 0)")
-    if scene.inflow_mode not in ("recycle", "preload"):
-        raise ConfigError(f"scene.inflow_mode = {scene.inflow_mode!r} is out of range: allowed 'recycle' or 'preload'")
     rows = scene.buffer_rows
     if isinstance(rows, bool) or not isinstance(rows, int) or rows < 0:
         raise ConfigError(f"scene.buffer_rows = {rows!r} is out of range: allowed an integer >= 0 (0 = matched "
