@@ -57,7 +57,6 @@ class Recorder:
         window = max(1, int(round(t.steady_window / t.output_interval)))
         # No stop before the inflow has crossed the whole domain once and a half: the probes
         # can look steady while the front is still on its way to the outflow.
-        info = self.setup.info
         transit = (info["centreline"].s_outflow - info["centreline"].s_inflow) / info["mean_velocity"]
         self.earliest_stop = max(t.min_time, 1.5 * transit)
         min_samples = int(math.ceil(self.earliest_stop / t.output_interval)) + 1

@@ -70,9 +70,19 @@ class Simulation:
         self.wall_seconds = 0.0
         self.post_step: list[Callable[["Simulation", float], None]] = []
         # A first sort so that n_active and the cell table are valid before the first step.
-        sort_by_cell(self.state, self.grid)
+        self._sort()
 
     # ------------------------------------------------------------------ one step
+
+    def _sort(self) -> None:
+        """Reorder by cell, then cut the slabs of the symmetric pair loop for this step.
+
+        The plan only balances the threads: any plan is race-free (its slabs are thick enough
+        whatever the particles do), so both force evaluations of a step share it.
+        """
+        g = self.grid
+        sort_by_cell(self.state, g)
+        self.slabs = plan_slabs(g.cell_start, g.n0 * g.n1, g.n2, g.reach, numba.get_num_threads())
 
     def _rates(self) -> None:
         s, g, f, n = self.state, self.grid, self.fluid, self.numerics
@@ -92,11 +102,10 @@ class Simulation:
                 s.cell, g.cell_start, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma, s.drho,
             )
             return
-        slabs = plan_slabs(g.cell_start, g.n0 * g.n1, g.n2, g.reach, numba.get_num_threads())
         clear_rates(s.n_active, *a, s.drho, s.visc_rate)
         for colour in (0, 1):
             self.pair_interactions += symmetric_rates(
-                slabs, colour, *xyz, *v, s.rho, s.mass, s.kind, s.p_over_rho2, s.sound,
+                self.slabs, colour, *xyz, *v, s.rho, s.mass, s.kind, s.p_over_rho2, s.sound,
                 s.cell, g.cell_start, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma, n.alpha,
                 *a, s.drho, s.visc_rate,
             )
@@ -109,9 +118,9 @@ class Simulation:
     def step(self) -> float:
         """Advance one time step; returns dt [s]."""
         t0 = _time.perf_counter()
-        s, g = self.state, self.grid
+        s = self.state
         self._remove_lost_fluid()  # before anything reads a state changed from outside
-        sort_by_cell(s, g)
+        self._sort()
         n = s.n_active
         if n == 0 or (s.count(FLUID) == 0 and not self.post_step):
             raise NumericalFailure("no fluid particles left in the domain")
