@@ -23,6 +23,7 @@ from .config import RunConfig, run_id, to_dict, validate
 from .diagnostics.classify import FLOW_CLASSES, UNSTABLE, classify
 from .diagnostics.loss import bend_loss, profile_cv_rmse, read_reference_profile
 from .diagnostics.steady import SteadyDetector
+from .io.gauge_cache import GaugeCache, inflow_key
 from .io.runfile import build_run_dataset, write_run_file
 from .sph.simulation import NumericalFailure
 from .sph.state import FLUID
@@ -66,6 +67,11 @@ class Recorder:
         self.speed_limit = SPEED_BLOWUP_FACTOR * self.config.scene.max_flow_speed(self.config)
         self.particle_volume = dp**3
         self._last = (0.0, 0, 0)
+        # While the gauge-depth match may still change the inflow, and until its last change
+        # has been carried past the farthest watched section, no window counts as steady.
+        self.controller = info.get("gauge_controller")
+        farthest = float(np.max(self.s[self.watched])) if len(self.watched) else 0.0
+        self.carry_time = (farthest - info["centreline"].s_inflow) / info["mean_velocity"]
 
     def sample(self, sim) -> None:
         state, info = sim.state, self.setup.info
@@ -95,6 +101,9 @@ class Recorder:
         if speed2.size and not float(np.max(speed2)) <= self.speed_limit**2:  # also catches NaN
             raise NumericalFailure(f"velocity blow-up at t = {sim.time:.4g} s: max fluid speed "
                                    f"{math.sqrt(float(np.max(speed2))):.3g} m/s > {self.speed_limit:.3g} m/s")
+        c = self.controller
+        if c is not None and (not c.done or sim.time < c.last_change + self.carry_time):
+            self.detector.restart()
         signal = np.concatenate([probe["surface_elevation"][self.watched].ravel(), [probe["depth"][self.gauge]]])
         self.detector.add(signal)
 
@@ -140,12 +149,14 @@ def _progress_printer(stream, t_end: float) -> Callable:
 
 
 def run_one(config: RunConfig, run_path, log_path=None, reference_profile=None,
-            progress: bool = False, allow_unsafe=()) -> str:
+            progress: bool = False, allow_unsafe=(), gauge_cache=None) -> str:
     """Run ``config``, write its netCDF file at ``run_path``, return the flow class name.
 
     ``allow_unsafe`` lets named safety checks of :func:`sphflow.config.validate` pass (the
     stability study's too-low speed of sound); it is recorded in the run file. The summary is
     appended to ``log_path`` so that the record of earlier attempts survives a retry.
+    ``gauge_cache`` is the folder of matched buffer columns (default: ``gauge_cache`` beside
+    the run file; see sphflow.io.gauge_cache).
     """
     validate(config, allow_unsafe=allow_unsafe)
     run_path = Path(run_path)
@@ -156,6 +167,12 @@ def run_one(config: RunConfig, run_path, log_path=None, reference_profile=None,
         raise ValueError(f"scene {config.scene.name!r} has no section probes; run_one needs a conduit scene "
                          f"(pipe_bend or straight_pipe)")
     recorder = Recorder(config, setup, initial_fluid=sim.state.count(FLUID))
+    controller = setup.info.get("gauge_controller")
+    cache = GaugeCache(gauge_cache if gauge_cache is not None else run_path.parent / "gauge_cache")
+    key = inflow_key(config) if controller is not None else ""
+    cached = cache.lookup(key) if controller is not None else None
+    if cached is not None:
+        controller.start_from(cached["particles_per_slice"], sim, f"cache {cache.path(key)}")
     show = _progress_printer(sys.stderr, config.time.t_end) if progress else None
     snapshots = _snapshot_writer(config, run_path, sim) if config.output.vtk_snapshots else None
 
@@ -178,6 +195,11 @@ def run_one(config: RunConfig, run_path, log_path=None, reference_profile=None,
     ds, summary = _results_dataset(config, setup, sim, recorder, failure, reference, reference_profile, wall)
     ds.attrs["allow_unsafe"] = json.dumps(list(allow_unsafe))
     write_run_file(ds, run_path)
+    if controller is not None and controller.matched and not failure and cached is None:
+        try:
+            cache.store(key, {**controller.record(), "run_id": run_id(config)})
+        except OSError as err:  # a cache that cannot be written costs time, never a result
+            print(f"sphflow: gauge cache not written ({err})", file=sys.stderr)
     if log_path is not None:
         Path(log_path).parent.mkdir(parents=True, exist_ok=True)
         with open(log_path, "a") as log:
@@ -240,6 +262,7 @@ def _results_dataset(config, setup, sim, recorder, failure, reference, reference
         "prescribed_discharge": info["discharge"], "h0": info["h0"], "buffer_rows": info["buffer_rows"],
         "buffer_velocity": info["inflow"].velocity, "fluid_particles_max": particles,
         "pair_interactions": sim.pair_interactions,
+        "gauge_matching": gauge_matching_record(config, info),
     }
     if reference_path:
         attrs["reference_profile"] = str(reference_path)
@@ -253,6 +276,21 @@ def _results_dataset(config, setup, sim, recorder, failure, reference, reference
                "failure_reason": attrs["failure_reason"], "evidence": evidence,
                "particle_steps_per_second": sim.particle_steps / wall if wall > 0 else math.nan}
     return ds, summary
+
+
+def gauge_matching_record(config, info) -> str:
+    """JSON of how the buffer column was chosen (the controller's record, or why there was none)."""
+    controller = info.get("gauge_controller")
+    if controller is not None:
+        return json.dumps(controller.record(), default=float)
+    scene = config.scene
+    if getattr(scene, "buffer_rows", 0):
+        why = "off: buffer_rows set by hand"
+    elif getattr(scene, "inflow_mode", "") == "preload":
+        why = "off: a preloaded column cannot change; energy matching only"
+    else:
+        why = "off: scene.match_gauge = false; energy matching only"
+    return json.dumps({"outcome": why, "matched": False, "particles_per_slice": info.get("particles_per_buffer_slice")})
 
 
 def _snapshot_writer(config, run_path: Path, sim):

@@ -98,3 +98,25 @@ def test_bad_input_is_refused_before_anything_is_written(tmp_path):
     with pytest.raises(ConfigError, match=r"scene.h0_over_D = 1.2 .*allowed"):
         run_one(bad, target, log_path=tmp_path / "run.log")
     assert target.read_bytes() == b"an earlier result" and not (tmp_path / "run.log").exists()
+
+
+def test_a_matched_column_is_cached_and_the_next_run_of_that_inflow_starts_from_it(tmp_path):
+    # A loose tolerance (the largest allowed, 20%) so that the tiny run matches at its first
+    # measurement (h0/D = 0.5: at h0/D = 0.6 the 20 mm lattice's column gives 22% too deep); a second run of the same inflow through a longer bend must take the column
+    # from the cache (the bend is not part of the key) and record where it came from.
+    def config(deflection):
+        base = tiny_bend()
+        scene = PipeBend(upstream_length=0.3, downstream_length=0.2, gauge_distance=0.1, h0_over_D=0.5, froude=3.0,
+                         deflection_deg=deflection, gauge_tolerance=0.2)
+        return RunConfig(scene=scene, fluid=base.fluid, numerics=base.numerics, time=base.time)
+
+    cache = tmp_path / "cache"
+    run_one(config(45.0), tmp_path / "a.nc", gauge_cache=cache)
+    first = json.loads(read_run_file(tmp_path / "a.nc").attrs["gauge_matching"])
+    assert first["matched"] and first["started_from"] == "uniform velocity V0"
+    entries = list(cache.glob("*.json"))
+    assert len(entries) == 1 and json.loads(entries[0].read_text())["particles_per_slice"] == first["particles_per_slice"]
+    run_one(config(60.0), tmp_path / "b.nc", gauge_cache=cache)
+    second = json.loads(read_run_file(tmp_path / "b.nc").attrs["gauge_matching"])
+    assert second["started_from"].startswith("cache ") and second["corrections"] == 0
+    assert second["particles_per_slice"] == first["particles_per_slice"]

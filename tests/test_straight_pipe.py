@@ -1,15 +1,15 @@
 """Uniform supercritical flow in a straight pipe (issue 3, item 8).
 
-The calibration inflow (h0/D = 0.6, Fr0 = 2.28) in the D = 0.15 m pipe at dp = 10 mm, the
-buffer column's rows chosen automatically by energy matching (sphflow.scenes.conduit). After
-spin-up (t >= 0.3 s: the inflow's front and the prefill's adjustment have passed the gauge):
+The calibration inflow (h0/D = 0.6, Fr0 = 2.28) in the D = 0.15 m pipe at dp = 10 mm, with
+the gauge-depth match on (sphflow.scenes.gauge_matching). Once the match has settled (from its
+last change of the column plus the controller's own delay, the travel time of the slow
+characteristic to the gauge), the issue's tolerances apply:
 
-- the discharge through the gauge is within 3% of Q (the issue's tolerance) and no particle
-  leaks through the wall: these hold;
-- the time-mean gauge depth should be within 5% of h0. It is not yet: measured 0.0998 m, 11%
-  above h0 = 0.09 m, because the inflow transition loses energy that the energy matching does
-  not account for, and one lattice row is 11% of h0 at this spacing. The test is a strict
-  xfail, so it reports when the gauge matching gets it right.
+- the time-mean gauge depth is within 5% of h0 (the controller aims at 2%; the rest is the
+  sampling noise of a depth that swings by about +-2% over 0.1 s at this spacing);
+- the discharge through the gauge is within 3% of Q;
+- no particle leaks through the wall, and none is lost from the domain or for bad density.
+Measured (2 cores): the first column gave 0.0922 m, one correction 0.0915 m (h0 = 0.09 m).
 """
 
 import numpy as np
@@ -23,7 +23,7 @@ from sphflow.scenes import StraightPipe
 @pytest.fixture(scope="module")
 def uniform_run():
     scene = StraightPipe(length=0.5, gauge_distance=0.2)
-    config = RunConfig(scene=scene, numerics=NumericsConfig(dp=0.01, alpha=0.0), time=TimeConfig(t_end=0.5))
+    config = RunConfig(scene=scene, numerics=NumericsConfig(dp=0.01, alpha=0.0), time=TimeConfig(t_end=0.9))
     sim, setup = build_simulation(config)
     probe = setup.info["probe"]
     gauge = [k for k, sec in enumerate(setup.info["sections"]) if sec.kind == "gauge"][0]
@@ -33,23 +33,26 @@ def uniform_run():
         r = probe.sample(s.state)
         rows.append((s.time, r["depth"][gauge], r["discharge"][gauge], probe.leaked(s.state)))
 
-    sim.run(0.5, sample=sample, sample_interval=0.02)
+    sim.run(0.9, sample=sample, sample_interval=0.02)
     return np.array(rows), setup.info, sim
 
 
-def settled(rows):
-    return rows[rows[:, 0] >= 0.3]
+def settled(rows, info):
+    controller = info["gauge_controller"]
+    assert controller.done and controller.matched, controller.record()
+    late = rows[rows[:, 0] >= controller.last_change + controller.delay]
+    assert len(late) >= 5
+    return late
 
 
 def test_discharge_through_the_gauge_is_q(uniform_run):
     rows, info, _ = uniform_run
-    assert abs(settled(rows)[:, 2].mean() / info["discharge"] - 1.0) < 0.03
+    assert abs(settled(rows, info)[:, 2].mean() / info["discharge"] - 1.0) < 0.03
 
 
-@pytest.mark.xfail(strict=True, reason="gauge depth 11% above h0 with energy-matched rows at dp = 10 mm")
 def test_gauge_depth_is_h0(uniform_run):
     rows, info, _ = uniform_run
-    assert abs(settled(rows)[:, 1].mean() / info["h0"] - 1.0) < 0.05
+    assert abs(settled(rows, info)[:, 1].mean() / info["h0"] - 1.0) < 0.05
 
 
 def test_no_leak_through_the_wall(uniform_run):

@@ -40,13 +40,20 @@ class SteadyDetector:
         self.min_samples = int(min_samples)
         self.rows: list[np.ndarray] = []
         self.steady_at: int | None = None  # index of the first sample after the steady window
+        self.first = 0  # the steady window may not start before this sample
 
     def add(self, signal) -> bool:
         self.rows.append(np.asarray(signal, dtype=np.float64).ravel())
-        if self.steady_at is None and len(self.rows) >= max(self.min_samples, 2 * self.window):
-            if window_means_agree(np.stack(self.rows), self.window, self.tolerance):
+        if self.steady_at is None and len(self.rows) >= max(self.min_samples, self.first + 2 * self.window):
+            if window_means_agree(np.stack(self.rows[self.first:]), self.window, self.tolerance):
                 self.steady_at = len(self.rows)
         return self.steady_at is not None
+
+    def restart(self) -> None:
+        """Forget any steadiness so far: the steady window must start at the next sample
+        (the inflow was changed, so what came before is not the flow to average)."""
+        self.first = len(self.rows)
+        self.steady_at = None
 
     def steady_slice(self) -> slice | None:
         """Sample indices of the steady window, or None if never steady."""

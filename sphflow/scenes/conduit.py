@@ -4,11 +4,11 @@ Used by the pipe-bend and straight-pipe scenes. The inflow section is at s_in = 
 the outflow section at the downstream end; see sphflow.sph.open_boundaries for the buffer
 zone and sphflow.scenes.pipe_geometry for the lattices.
 
-Inflow state. Q follows from Fr0 = Q / sqrt(g D h0^4) (Hager). The buffer column has
-``rows`` lattice rows starting delta_z above the first wall layer; its speed is
-V_b = Q / (n dp^2) with n the particles per slice, so the prescribed discharge is exact for
-the discrete column. The gauge depth that this column produces downstream is matched to h0 by
-choosing ``rows`` (sphflow.scenes.gauge_matching).
+Inflow state. Q follows from Fr0 = Q / sqrt(g D h0^4) (Hager). The buffer column starts
+delta_z above the first wall layer; its speed is V_b = Q / (n dp^2) with n the particles per
+slice, so the prescribed discharge is exact for the discrete column. Its shape, and the
+controller that matches the gauge depth it produces to h0 during spin-up, are in
+sphflow.scenes.gauge_matching.
 """
 
 from __future__ import annotations
@@ -20,11 +20,12 @@ import numpy as np
 
 from ..config import ConfigError, RunConfig
 from ..diagnostics.sections import Section, SectionProbe
-from ..hydraulics import discharge_from_froude, flow_area, supercritical_threshold_fr0
+from ..hydraulics import discharge_from_froude, flow_area, hydraulic_depth, supercritical_threshold_fr0
 from ..sph.eos import hydrostatic_density
 from ..sph.open_boundaries import BufferInflow, PlaneOutflow
 from ..sph.state import BUFFER, FLUID, GONE, WALL, ParticleState
 from .base import SceneSetup, check_positive, wall_layers
+from .gauge_matching import Column, GaugeDepthController, full_rows_column, row_top, uniform_velocity_column
 from .pipe_geometry import Centreline, sweep_section, wall_ring, water_column
 
 #: Slices in the recycled buffer column: the kernel support (2h) plus two, so that fluid at
@@ -60,7 +61,15 @@ class ConduitInflow:
     buffer_offset_dp: float = 2.0
     """delta_z / dp: gap between the wall particles and the buffer column (seed: 2)."""
     buffer_rows: int = 0
-    """Rows of the buffer column; 0 = chosen automatically by energy matching to uniform flow at h0."""
+    """Rows of the buffer column, set by hand; 0 = chosen automatically (see match_gauge)."""
+    match_gauge: bool = True
+    """With buffer_rows = 0 and inflow_mode = 'recycle': adjust the column during spin-up until the
+    measured gauge depth is h0 (otherwise the column's specific energy is only matched to uniform
+    flow at h0)."""
+    gauge_tolerance: float = 0.02
+    """Relative tolerance of the gauge-depth match, |h_gauge / h0 - 1|."""
+    gauge_corrections: int = 3
+    """Most changes of the buffer column the gauge-depth match may make."""
     inflow_mode: str = "recycle"
     """'recycle' (short column refilled with outflow particles) or 'preload' (column V t_end long)."""
     prefill: bool = True
@@ -75,9 +84,12 @@ class InflowSpec:
     h0: float
     discharge: float
     buffer_offset: float
-    rows: int
+    column: Column
     mode: str
     prefill: bool
+    match_gauge: bool
+    gauge_tolerance: float
+    gauge_corrections: int
 
 
 def check_inflow_fields(scene, config: RunConfig) -> None:
@@ -109,42 +121,17 @@ def check_inflow_fields(scene, config: RunConfig) -> None:
     if h0 < 2 * dp:
         raise ConfigError(f"scene.h0_over_D = {h0_over_D!r} gives h0 = {h0:.4g} m, less than 2 dp = {2 * dp:.4g} m: "
                           f"the flow would be under two particles deep")
-    if rows and (offset * dp - 0.5 * dp + rows * dp) > D:
+    if rows and row_top(dp, offset * dp, rows) > D:
         raise ConfigError(f"scene.buffer_rows = {rows!r} is out of range: the column would rise above the crown "
-                          f"(allowed <= {int((D - offset * dp + 0.5 * dp) / dp)})")
-
-
-def column_energy(diameter: float, dp: float, offset: float, rows: int, discharge: float, gravity: float) -> float:
-    """Specific energy [m] of a buffer column: its top (hydrostatic head) plus V_b^2 / 2g."""
-    count = len(water_column(diameter, dp, offset - 0.5 * dp + rows * dp + 1e-9 * dp, offset))
-    if count == 0:
-        return math.inf
-    velocity = discharge / (count * dp * dp)
-    return offset - 0.5 * dp + rows * dp + velocity * velocity / (2.0 * gravity)
-
-
-def energy_matched_rows(diameter: float, dp: float, offset: float, h0: float, discharge: float,
-                        gravity: float) -> int:
-    """Rows of the buffer column whose specific energy equals that of uniform flow at depth h0.
-
-    The inflow transition is short and frictionless, so (Bernoulli) the flow downstream carries
-    the column's specific energy; with Q fixed, supercritical flow of that energy has depth h0
-    when the energies match. The uniform state is taken on the same lattice as the column (the
-    prefill's particles per section), so that the lattice's under-filling of the curved section
-    enters both sides alike. Only rows on the supercritical branch (energy falling as rows are
-    added) are candidates.
-    """
-    uniform = len(water_column(diameter, dp, h0 + 1e-9 * dp, dp))
-    target = h0 + (discharge / (uniform * dp * dp)) ** 2 / (2.0 * gravity)
-    best, best_gap, previous = 2, math.inf, math.inf
-    for rows in range(1, int((diameter - offset + 0.5 * dp) / dp) + 1):
-        energy = column_energy(diameter, dp, offset, rows, discharge, gravity)
-        if energy > previous:  # past the critical depth: subcritical branch
-            break
-        previous = energy
-        if abs(energy - target) < best_gap:
-            best, best_gap = rows, abs(energy - target)
-    return best
+                          f"(allowed <= {int((D - offset * dp + dp) / dp)})")
+    if not isinstance(scene.match_gauge, bool):
+        raise ConfigError(f"scene.match_gauge = {scene.match_gauge!r} is out of range: allowed true or false")
+    tol = scene.gauge_tolerance
+    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and 0.001 <= tol <= 0.2):
+        raise ConfigError(f"scene.gauge_tolerance = {tol!r} is out of range: allowed [0.001, 0.2] (relative to h0)")
+    corrections = scene.gauge_corrections
+    if isinstance(corrections, bool) or not isinstance(corrections, int) or not 1 <= corrections <= 10:
+        raise ConfigError(f"scene.gauge_corrections = {corrections!r} is out of range: allowed an integer in [1, 10]")
 
 
 def resolve_inflow(scene, config: RunConfig) -> InflowSpec:
@@ -154,8 +141,13 @@ def resolve_inflow(scene, config: RunConfig) -> InflowSpec:
     g = config.fluid.gravity
     discharge = float(discharge_from_froude(scene.froude, h0, D, g))
     offset = scene.buffer_offset_dp * dp
-    rows = scene.buffer_rows or energy_matched_rows(D, dp, offset, h0, discharge, g)
-    return InflowSpec(D, h0, discharge, offset, rows, scene.inflow_mode, scene.prefill)
+    if scene.buffer_rows:
+        column = full_rows_column(D, dp, offset, scene.buffer_rows)
+    else:
+        column = uniform_velocity_column(D, dp, offset, h0, discharge, g)
+    match = scene.match_gauge and not scene.buffer_rows and scene.inflow_mode == "recycle"
+    return InflowSpec(D, h0, discharge, offset, column, scene.inflow_mode, scene.prefill, match,
+                      scene.gauge_tolerance, scene.gauge_corrections)
 
 
 def max_conduit_speed(scene, config: RunConfig, drop: float) -> float:
@@ -165,12 +157,6 @@ def max_conduit_speed(scene, config: RunConfig, drop: float) -> float:
     g = config.fluid.gravity
     v0 = discharge_from_froude(scene.froude, h0, D, g) / flow_area(h0, D)
     return math.sqrt(v0 * v0 + 2.0 * g * (h0 + max(drop, 0.0)))
-
-
-def column_template(inflow: InflowSpec, dp: float, rows: int) -> np.ndarray:
-    """(eta, zeta) of one buffer slice with ``rows`` rows."""
-    top = inflow.buffer_offset - 0.5 * dp + rows * dp
-    return water_column(inflow.diameter, dp, top + 1e-9 * dp, inflow.buffer_offset)
 
 
 def build_conduit(config: RunConfig, centreline: Centreline, inflow: InflowSpec,
@@ -186,14 +172,11 @@ def build_conduit(config: RunConfig, centreline: Centreline, inflow: InflowSpec,
 
     walls = sweep_section(centreline, wall_ring(D, dp, layers), s_in - buffer_length, s_out, dp)
 
-    template = column_template(inflow, dp, inflow.rows)
-    if len(template) == 0:
-        raise ConfigError(f"scene: the buffer column with {inflow.rows} rows and delta_z = "
-                          f"{inflow.buffer_offset:.4g} m holds no particles")
-    velocity = inflow.discharge / (len(template) * dp * dp)
+    column = inflow.column
+    template = column.template
+    velocity = column.velocity(inflow.discharge, dp)
     z_in = float(centreline.invert_z(s_in))
-    top = inflow.buffer_offset - 0.5 * dp + inflow.rows * dp
-    template_rho = hydrostatic_density(top - template[:, 1], f.rho0, f.tait_b, f.gamma, f.gravity)
+    template_rho = column.density(f.rho0, f.tait_b, f.gamma, f.gravity)
     template_yz = np.stack([template[:, 0], template[:, 1] + z_in], axis=1)
 
     if inflow.mode == "preload":
@@ -221,8 +204,9 @@ def build_conduit(config: RunConfig, centreline: Centreline, inflow: InflowSpec,
 
     if inflow.mode == "recycle":
         full = len(water_column(D, dp, D + dp, dp))
-        capacity = int(full * (s_out - s_in) / dp * 1.1) + 4 * len(template)
-        spare = max(capacity - len(fluid), 4 * len(template))
+        # room for a fuller buffer column too (the gauge-depth match may add particles per slice)
+        capacity = int(full * (s_out - s_in) / dp * 1.1) + (n_buffer + 4) * full
+        spare = max(capacity - len(fluid), (n_buffer + 4) * full)
     else:
         spare = 0
 
@@ -250,10 +234,29 @@ def build_conduit(config: RunConfig, centreline: Centreline, inflow: InflowSpec,
     info = {
         "centreline": centreline, "diameter": D, "h0": inflow.h0, "discharge": inflow.discharge,
         "mean_velocity": inflow.discharge / flow_area(inflow.h0, D), "buffer_velocity": velocity,
-        "buffer_rows": inflow.rows, "buffer_offset": inflow.buffer_offset, "inflow": inflow_hook,
+        "buffer_rows": column.rows, "buffer_offset": inflow.buffer_offset, "inflow": inflow_hook,
         "outflow": outflow_hook, "probe": probe, "sections": sections,
         "particles_per_buffer_slice": len(template), "wall_particles": len(walls),
     }
     setup = SceneSetup(state, tuple(lo), tuple(hi), 3, info)
     setup.hooks = [outflow_hook, inflow_hook]
+    if inflow.match_gauge:
+        controller = gauge_controller(config, centreline, inflow, inflow_hook, sections)
+        setup.hooks.append(controller)
+        info["gauge_controller"] = controller
     return setup
+
+
+def gauge_controller(config: RunConfig, centreline: Centreline, inflow: InflowSpec, inflow_hook,
+                     sections: list[Section]) -> GaugeDepthController:
+    f, num = config.fluid, config.numerics
+    D, h0, Q = inflow.diameter, inflow.h0, inflow.discharge
+    gauge = next(sec for sec in sections if sec.kind == "gauge")
+    probe = SectionProbe(centreline, D, num.dp, num.h, [gauge], f.rho0, f.tait_b, f.gamma, f.gravity)
+    velocity = Q / float(flow_area(h0, D))
+    wave = math.sqrt(f.gravity * float(hydraulic_depth(h0, D)))
+    return GaugeDepthController(
+        inflow_hook, probe, inflow.column, diameter=D, dp=num.dp, offset=inflow.buffer_offset, h0=h0,
+        discharge=Q, gravity=f.gravity, density_args=(f.rho0, f.tait_b, f.gamma, f.gravity),
+        distance=gauge.s - centreline.s_inflow, slow_speed=velocity - wave,
+        tolerance=inflow.gauge_tolerance, max_corrections=inflow.gauge_corrections)

@@ -103,15 +103,36 @@ class BufferInflow:
         self.slope = float(slope)  # a falling invert: the column moves along (1, 0, -slope)
         self.entered = 0
 
-    def set_column(self, template_yz: np.ndarray, template_rho: np.ndarray, velocity: float, state) -> None:
-        """Change the column pattern (for slices generated from now on) and the speed of all of it."""
+    def replace_column(self, template_yz: np.ndarray, template_rho: np.ndarray, velocity: float, sim) -> None:
+        """Put a new column pattern and speed in place of the buffer particles now in the state.
+
+        Every slice of the column keeps its position along x and is refilled with the new
+        pattern, and new slices use it from now on, so the discharge changes at once and
+        everywhere in the buffer. Fluid is not touched.
+        """
+        s = sim.state
+        n = s.n_total
+        buffer = np.flatnonzero(s.kind[:n] == BUFFER)
+        # a slice's particles share one x (they all move at the same prescribed speed)
+        _, first = np.unique(np.round(s.x[buffer] / (1e-3 * self.dp)), return_index=True)
+        slices = s.x[buffer][first]
+        s.kind[buffer] = GONE
+        s.vx[buffer] = 0.0
+        s.vy[buffer] = 0.0
+        s.vz[buffer] = 0.0
         self.template_yz = np.ascontiguousarray(template_yz, dtype=np.float64)
         self.template_rho = np.ascontiguousarray(template_rho, dtype=np.float64)
         self.velocity = float(velocity)
-        n = state.n_total
-        buffer = np.flatnonzero(state.kind[:n] == BUFFER)
-        state.vx[buffer] = self.velocity
-        state.vz[buffer] = -self.slope * self.velocity
+        k = len(self.template_yz)
+        free = np.flatnonzero(s.kind[:n] == GONE)
+        if len(free) < k * len(slices):
+            raise NumericalFailure(f"inflow particle pool exhausted at t = {sim.time:.4g} s: {len(free)} free "
+                                   f"slots, {k * len(slices)} needed for the new buffer column")
+        for m, x_slice in enumerate(slices):
+            z_slice = self.template_yz[:, 1] + self.slope * (self.x_in - x_slice)
+            place_slice(free[m * k:(m + 1) * k], self.template_yz[:, 0], z_slice, self.template_rho,
+                        float(x_slice), self.velocity, -self.slope * self.velocity, self.particle_mass,
+                        s.x, s.y, s.z, s.vx, s.vy, s.vz, s.rho, s.mass, s.kind)
 
     def __call__(self, sim, dt: float) -> None:
         s = sim.state

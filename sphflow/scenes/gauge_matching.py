@@ -1,0 +1,248 @@
+"""The buffer column of a conduit scene, and matching the depth at the gauge to h0 by measurement.
+
+The seed chose the buffer depth h_b by trial and error so that the depth measured at the
+gauging section equals h0 (issue 3, item 6). Here a controller does it during spin-up.
+
+The knob. With the discharge Q prescribed, a column is fixed by the number n of particles in
+one of its slices: V_b = Q / (n dp^2) keeps Q exact on the lattice, and the column's specific
+energy E(n) = top(n) + V_b^2 / (2 g) falls as n grows on the supercritical branch. Between whole
+rows, a partial top row holds the most central particles of the next row, in symmetric pairs,
+so n moves in steps of 2 particles (about 1% of n at dp = 7.5 mm) rather than a whole row (8%
+of h0 there). ``top`` is the column's free surface: the top of its highest full row of cells
+plus the partial row's share of a row.
+
+The first guess (no measurement yet) is the seed's: the column moves at the uniform-flow
+velocity V0, i.e. it holds as many particles per slice as the uniform flow at h0 does on the
+same lattice (the supercritical column nearest to that). Matching the column's specific energy
+to the uniform flow's instead (Bernoulli across a frictionless transition) was tried first and
+is worse: the transition loses head, and in the straight pipe at dp = 10 mm the energy-matched
+column (106 particles, near the critical depth of the column, which is inset delta_z from the
+wall all round) gave a gauge depth 7% above h0 that sloshed by +-5%, the V0 column (98) one
+2% above, and 90 particles 3% below, steady to +-1%.
+
+The loop (:class:`GaugeDepthController`, a post-step hook). Supercritical flow carries
+information only downstream; a change of the column reaches the gauge along both
+characteristics, the slower at V - c with c = sqrt(g A / b). After each change the controller
+waits ``DELAY_SAFETY`` x distance / (V - c), averages the gauge depth over ``AVERAGING_S``, and,
+if the mean misses h0 by more than the tolerance, moves the column energy by
+dE = (h0 - mean) dE/dh, with dE/dh = 1 - F^2 (specific energy at fixed Q,
+F^2 = Q^2 b / (g A^3)) and the error capped at MAX_STEP h0. The analytic slope, not a secant
+through two measurements: the measured depths are noisy, and a secant through noise can send
+the column far off. It stops when matched, when the nearest column is the one in use (the
+lattice cannot do better), or after ``max_corrections`` changes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ..hydraulics import flow_area, top_width
+from ..sph.eos import hydrostatic_density
+from .pipe_geometry import water_column
+
+#: Waiting time after a change, as a multiple of the slow characteristic's travel time to the gauge.
+DELAY_SAFETY = 1.2
+#: Length of the gauge-depth average that each decision uses [s]: the gauge depth swings by
+#: several per cent over about 0.1 s during spin-up (measured in the straight pipe at dp = 10 mm).
+AVERAGING_S = 0.1
+#: Largest depth error one correction acts on, relative to h0: a larger jump of the column
+#: sends a surge down the pipe that the next measurement would mistake for the new state.
+MAX_STEP = 0.05
+#: Sampling interval of the gauge depth [s] (the run files' default output interval).
+SAMPLE_INTERVAL_S = 0.01
+
+
+@dataclass(frozen=True)
+class Column:
+    """One buffer slice: ``template`` holds (eta, zeta) of its particles, zeta above the invert."""
+
+    particles: int
+    rows: int
+    extra: int
+    template: np.ndarray
+    top: float
+
+    def velocity(self, discharge: float, dp: float) -> float:
+        return discharge / (self.particles * dp * dp)
+
+    def energy(self, discharge: float, dp: float, gravity: float) -> float:
+        """Specific energy [m]: the free surface (hydrostatic head) plus V_b^2 / 2g."""
+        v = self.velocity(discharge, dp)
+        return self.top + v * v / (2.0 * gravity)
+
+    def density(self, rho0: float, tait_b: float, gamma: float, gravity: float) -> np.ndarray:
+        """Hydrostatic density of each particle below ``top`` (rho0 at and above it)."""
+        return hydrostatic_density(self.top - self.template[:, 1], rho0, tait_b, gamma, gravity)
+
+
+def row_top(dp: float, offset: float, rows: int) -> float:
+    """Top of ``rows`` full rows of cells: row j sits at offset - dp/2 + j dp, its cell dp high."""
+    return offset - dp + rows * dp
+
+
+@lru_cache(maxsize=64)
+def _full_columns(diameter: float, dp: float, offset: float) -> tuple[np.ndarray, ...]:
+    """Templates of 0, 1, 2, ... full rows up to the crown."""
+    out = [np.zeros((0, 2))]
+    rows = 1
+    while row_top(dp, offset, rows) <= diameter + 1e-9 * dp:
+        # half a cell of slack against round-off: the next row would need a whole cell more
+        out.append(water_column(diameter, dp, row_top(dp, offset, rows) + 0.5 * dp, offset))
+        rows += 1
+    return tuple(out)
+
+
+def full_rows_column(diameter: float, dp: float, offset: float, rows: int) -> Column:
+    templates = _full_columns(diameter, dp, offset)
+    if not 1 <= rows < len(templates) or len(templates[rows]) == 0:
+        raise ValueError(f"rows = {rows!r} is out of range: allowed 1..{len(templates) - 1} rows holding particles")
+    t = templates[rows]
+    return Column(len(t), rows, 0, t.copy(), row_top(dp, offset, rows))
+
+
+def column_with(diameter: float, dp: float, offset: float, particles: int) -> Column:
+    """The column of ``particles`` per slice: full rows, then central pairs of the next row."""
+    templates = _full_columns(diameter, dp, offset)
+    counts = [len(t) for t in templates]
+    smallest = min(c for c in counts if c > 0)
+    if not smallest <= particles <= counts[-1]:
+        raise ValueError(f"particles = {particles!r} is out of range: allowed {smallest}..{counts[-1]}")
+    rows = max(r for r in range(1, len(counts)) if counts[r] <= particles)
+    extra = particles - counts[rows]
+    if extra == 0:
+        return full_rows_column(diameter, dp, offset, rows)
+    below = templates[rows]
+    nxt = templates[rows + 1]
+    row = nxt[nxt[:, 1] > (below[:, 1].max() if len(below) else -math.inf) + 0.5 * dp]
+    row = row[np.lexsort((row[:, 0], np.abs(row[:, 0])))]
+    template = np.concatenate([below, row[:extra]])
+    return Column(particles, rows, extra, template, row_top(dp, offset, rows) + dp * extra / len(row))
+
+
+def supercritical_counts(diameter: float, dp: float, offset: float, discharge: float, gravity: float) -> list[int]:
+    """Particle counts of the columns on the supercritical branch (energy falling with n)."""
+    templates = _full_columns(diameter, dp, offset)
+    counts = [len(t) for t in templates]
+    candidates = []
+    for rows in range(1, len(counts) - 1):
+        if counts[rows] > 0:
+            candidates.extend(range(counts[rows], counts[rows + 1], 2))
+    candidates.append(counts[-1])
+    out, previous = [], math.inf
+    for n in candidates:
+        energy = column_with(diameter, dp, offset, n).energy(discharge, dp, gravity)
+        if energy > previous:  # past the critical depth
+            break
+        out.append(n)
+        previous = energy
+    return out
+
+
+def nearest_column(diameter: float, dp: float, offset: float, discharge: float, gravity: float,
+                   energy: float) -> Column:
+    """The supercritical column whose specific energy is closest to ``energy``."""
+    counts = supercritical_counts(diameter, dp, offset, discharge, gravity)
+    best = min(counts, key=lambda n: abs(column_with(diameter, dp, offset, n).energy(discharge, dp, gravity) - energy))
+    return column_with(diameter, dp, offset, best)
+
+
+def uniform_velocity_column(diameter: float, dp: float, offset: float, h0: float, discharge: float,
+                            gravity: float) -> Column:
+    """The supercritical column nearest in particles per slice to uniform flow at h0 (V_b = V0)."""
+    uniform = len(water_column(diameter, dp, h0 + 1e-9 * dp, dp))
+    counts = supercritical_counts(diameter, dp, offset, discharge, gravity)
+    return column_with(diameter, dp, offset, min(counts, key=lambda n: (abs(n - uniform), n)))
+
+
+def energy_slope(depth: float, diameter: float, discharge: float, gravity: float) -> float:
+    """dE/dh = 1 - F^2 at fixed discharge (negative for supercritical flow)."""
+    area, width = float(flow_area(depth, diameter)), float(top_width(depth, diameter))
+    return 1.0 - discharge * discharge * width / (gravity * area**3)
+
+
+class GaugeDepthController:
+    """Post-step hook that adjusts the buffer column until the gauge depth is h0 (see module doc).
+
+    ``probe`` is a SectionProbe of the gauge section alone; ``inflow`` the BufferInflow hook;
+    ``distance`` from the inflow section to the gauge [m]; ``slow_speed`` V - c [m/s].
+    """
+
+    def __init__(self, inflow, probe, column: Column, *, diameter: float, dp: float, offset: float, h0: float,
+                 discharge: float, gravity: float, density_args: tuple, distance: float, slow_speed: float,
+                 tolerance: float, max_corrections: int):
+        self.inflow, self.probe, self.column = inflow, probe, column
+        self.diameter, self.dp, self.offset = diameter, dp, offset
+        self.h0, self.discharge, self.gravity = h0, discharge, gravity
+        self.density_args = density_args
+        self.delay = DELAY_SAFETY * distance / slow_speed
+        self.tolerance = tolerance
+        self.max_corrections = max_corrections
+        self.corrections = 0
+        self.last_change = 0.0
+        self.measure_from = self.delay
+        self.next_sample = 0.0
+        self.samples: list[float] = []
+        self.history: list[dict] = []  # one entry per decision
+        self.done = False
+        self.matched = False
+        self.outcome = "running"
+        self.started_from = "uniform velocity V0"
+
+    def start_from(self, particles: int, sim, source: str) -> None:
+        """Begin from a known column (the cache) instead of the energy-matched guess."""
+        self._apply(column_with(self.diameter, self.dp, self.offset, particles), sim)
+        self.last_change = sim.time
+        self.started_from = source
+
+    def _apply(self, column: Column, sim) -> None:
+        self.column = column
+        rho = column.density(*self.density_args)
+        self.inflow.replace_column(column.template, rho, column.velocity(self.discharge, self.dp), sim)
+
+    def __call__(self, sim, dt: float) -> None:
+        if self.done or sim.time < self.next_sample:
+            return
+        self.next_sample = sim.time + SAMPLE_INTERVAL_S
+        if sim.time < self.measure_from:
+            return
+        self.samples.append(float(self.probe.sample(sim.state)["depth"][0]))
+        if sim.time < self.measure_from + AVERAGING_S:
+            return
+        finite = [d for d in self.samples if math.isfinite(d)]
+        self.samples = []
+        mean = float(np.mean(finite)) if finite else math.nan
+        energy = self.column.energy(self.discharge, self.dp, self.gravity)
+        self.history.append({"time_s": sim.time, "particles_per_slice": self.column.particles,
+                             "column_energy_m": energy, "gauge_depth_m": mean,
+                             "gauge_depth_std_m": float(np.std(finite)) if finite else math.nan})
+        if not math.isfinite(mean):
+            return self._finish(False, "the gauge section held no water")
+        if abs(mean - self.h0) <= self.tolerance * self.h0:
+            return self._finish(True, "matched")
+        if self.corrections >= self.max_corrections:
+            return self._finish(False, f"not matched after {self.corrections} corrections")
+        slope = energy_slope(mean, self.diameter, self.discharge, self.gravity)
+        error = min(max(self.h0 - mean, -MAX_STEP * self.h0), MAX_STEP * self.h0)
+        target = energy + error * slope
+        column = nearest_column(self.diameter, self.dp, self.offset, self.discharge, self.gravity, target)
+        if column.particles == self.column.particles:
+            return self._finish(abs(mean - self.h0) <= self.tolerance * self.h0,
+                                "the nearest column on the lattice is the one in use")
+        self._apply(column, sim)
+        self.corrections += 1
+        self.last_change = sim.time
+        self.measure_from = sim.time + self.delay
+
+    def _finish(self, matched: bool, outcome: str) -> None:
+        self.done, self.matched, self.outcome = True, matched, outcome
+
+    def record(self) -> dict:
+        """What the run file keeps about the matching."""
+        return {"outcome": self.outcome, "matched": self.matched, "corrections": self.corrections,
+                "started_from": self.started_from, "particles_per_slice": self.column.particles,
+                "column_rows": self.column.rows, "column_extra": self.column.extra,
+                "last_change_s": self.last_change, "tolerance": self.tolerance, "history": self.history}
