@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -76,6 +77,10 @@ def _run(args) -> int:
     print(f"steady from      {fmt(float(ds['steady_from']), ' s')} (simulated {ds.attrs['simulated_time_s']:.3g} s)")
     print(f"gauge depth      {fmt(float(ds['gauge_depth_mean']), ' m')} (h0 = {ds.attrs['h0']:.4g} m)")
     print(f"discharge        {fmt(float(ds['discharge_mean']), ' m3/s')} (Q = {ds.attrs['prescribed_discharge']:.4g} m3/s)")
+    match = json.loads(ds.attrs.get("gauge_matching", "{}"))
+    if match:
+        detail = f", {match['corrections']} correction(s), from {match['started_from']}" if "corrections" in match else ""
+        print(f"gauge match      {match['outcome']}: {match['particles_per_slice']} particles per buffer slice{detail}")
     print(f"wall time        {ds.attrs['wall_time_s']:.1f} s, {ds.attrs['steps']} steps, "
           f"{ds.attrs['particles']} particles, {rate:.3g} particle-steps/s")
     print(f"wrote {path}")

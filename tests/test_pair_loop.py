@@ -89,3 +89,34 @@ def test_slab_plan_covers_all_layers_with_thick_slabs():
         assert edges[0] == 0 and edges[-1] == n_layers
         thickness = np.diff(edges)
         assert np.all(thickness >= min(reach, n_layers)), (n_layers, reach, edges)
+
+
+def test_cell_sort_keeps_every_particle_and_orders_by_kind_and_cell():
+    # Random particles of every kind, GONE ones scattered among them and parked at the end (as
+    # the recycled inflow leaves them): after the sort, each particle is present exactly once
+    # (pid is a permutation), moving particles come first and walls next, each in cell order,
+    # GONE last; n_active counts the others, and cell_start brackets each key's range.
+    from sphflow.sph.neighbours import CellGrid, sort_by_cell
+    from sphflow.sph.state import GONE, ParticleState
+
+    rng = np.random.default_rng(3)
+    n, parked = 3000, 1000
+    kind = rng.choice([FLUID, WALL, BUFFER, GONE], size=n + parked, p=[0.4, 0.3, 0.1, 0.2]).astype(np.int8)
+    kind[n:] = GONE
+    pts = rng.uniform(0.0, 0.3, size=(n + parked, 3))
+    state = ParticleState(pts[:, 0], pts[:, 1], pts[:, 2], 0.0, 0.0, 0.0, 1000.0, 1.0, kind)
+    grid = CellGrid((0, 0, 0), (0.3, 0.3, 0.3), 0.04, 3, 2)
+    before = {int(p): (tuple(pts[p]), int(kind[p])) for p in range(n + parked)}
+    sort_by_cell(state, grid)
+    assert sorted(state.pid.tolist()) == list(range(n + parked))
+    for i, p in enumerate(state.pid):
+        assert (state.x[i], state.y[i], state.z[i]) == before[int(p)][0] and state.kind[i] == before[int(p)][1]
+    keep = int(np.count_nonzero(kind != GONE))
+    assert state.n_active == keep and np.all(state.kind[keep:] == GONE) and np.all(state.kind[:keep] != GONE)
+    keys = state.cell[:keep]
+    assert np.all(np.diff(keys) >= 0)
+    walls = state.kind[:keep] == WALL
+    assert np.all(keys[walls] >= grid.ncells) and np.all(keys[~walls] < grid.ncells)
+    for c in rng.choice(2 * grid.ncells, size=200):
+        lo, hi = grid.cell_start[c], grid.cell_start[c + 1]
+        assert np.all(state.cell[lo:hi] == c)

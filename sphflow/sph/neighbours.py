@@ -115,9 +115,23 @@ def gather(a, order, scratch):
         a[k] = scratch[k]
 
 
+@njit(cache=True)
+def occupied_length(kind):
+    """1 + the index of the last particle that is not GONE (0 if all are)."""
+    for i in range(kind.shape[0] - 1, -1, -1):
+        if kind[i] != GONE:
+            return i + 1
+    return 0
+
+
 def sort_by_cell(state, grid: CellGrid) -> None:
-    """Reorder every carried array of ``state`` by cell and refresh ``grid.cell_start``."""
-    n = state.n_total
+    """Reorder every carried array of ``state`` by cell and refresh ``grid.cell_start``.
+
+    Only the slots up to the last particle that is not GONE take part: the rest are parked
+    (the recycled inflow's pool, about half the slots of a pipe bend at spin-up), already at
+    the end from the previous sort, and would cost as much to sort as the particles in use.
+    """
+    n = occupied_length(state.kind)
     assign_cells(
         n, *grid.in_grid_order((state.x, state.y, state.z)), state.kind,
         *grid.lo_grid, 1.0 / grid.cell_size, grid.n0, grid.n1, grid.n2, state.cell,
@@ -127,5 +141,5 @@ def sort_by_cell(state, grid: CellGrid) -> None:
                    np.dtype(np.int32): state.scratch_i32}
     for name in state.CARRIED + ("cell",):
         a = getattr(state, name)
-        gather(a, state.order, scratch_for[a.dtype])
+        gather(a[:n], state.order[:n], scratch_for[a.dtype])
     state.n_active = int(grid.cell_start[2 * grid.ncells])
