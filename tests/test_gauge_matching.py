@@ -158,3 +158,16 @@ def test_cache_key_ignores_the_bend_and_keeps_the_inflow(tmp_path):
     assert cache.lookup(base)["particles_per_slice"] == 96
     cache.path(base).write_text("{not json")
     assert cache.lookup(base) is None
+
+
+def test_near_critical_inflow_is_not_matched_and_says_why():
+    # V - c = 0.2 m/s over 0.25 m: 1.5 s of waiting in a 1.2 s run. The controller must stand
+    # down at once (so that steady-state detection is not held) and say why.
+    dp = 0.01
+    plant = Plant(dp)
+    first = uniform_velocity_column(D, dp, 2 * dp, H0, Q, G)
+    controller = GaugeDepthController(
+        plant, plant, first, diameter=D, dp=dp, offset=2 * dp, h0=H0, discharge=Q, gravity=G,
+        density_args=(1000.0, 1000.0 * 900 / 7, 7.0, G), distance=0.25, slow_speed=0.2, tolerance=0.02,
+        max_corrections=3, t_end=1.2)
+    assert controller.done and not controller.matched and "not attempted" in controller.record()["outcome"]

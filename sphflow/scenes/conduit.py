@@ -259,4 +259,4 @@ def gauge_controller(config: RunConfig, centreline: Centreline, inflow: InflowSp
         inflow_hook, probe, inflow.column, diameter=D, dp=num.dp, offset=inflow.buffer_offset, h0=h0,
         discharge=Q, gravity=f.gravity, density_args=(f.rho0, f.tait_b, f.gamma, f.gravity),
         distance=gauge.s - centreline.s_inflow, slow_speed=velocity - wave,
-        tolerance=inflow.gauge_tolerance, max_corrections=inflow.gauge_corrections)
+        tolerance=inflow.gauge_tolerance, max_corrections=inflow.gauge_corrections, t_end=config.time.t_end)

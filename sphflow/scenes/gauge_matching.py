@@ -29,7 +29,8 @@ dE = (h0 - mean) dE/dh, with dE/dh = 1 - F^2 (specific energy at fixed Q,
 F^2 = Q^2 b / (g A^3)) and the error capped at MAX_STEP h0. The analytic slope, not a secant
 through two measurements: the measured depths are noisy, and a secant through noise can send
 the column far off. It stops when matched, when the nearest column is the one in use (the
-lattice cannot do better), or after ``max_corrections`` changes.
+lattice cannot do better), or after ``max_corrections`` changes; it does not start when the
+wait alone would take more than half the run (near-critical inflow, where V - c -> 0).
 """
 
 from __future__ import annotations
@@ -173,7 +174,7 @@ class GaugeDepthController:
 
     def __init__(self, inflow, probe, column: Column, *, diameter: float, dp: float, offset: float, h0: float,
                  discharge: float, gravity: float, density_args: tuple, distance: float, slow_speed: float,
-                 tolerance: float, max_corrections: int):
+                 tolerance: float, max_corrections: int, t_end: float = math.inf):
         self.inflow, self.probe, self.column = inflow, probe, column
         self.diameter, self.dp, self.offset = diameter, dp, offset
         self.h0, self.discharge, self.gravity = h0, discharge, gravity
@@ -191,6 +192,11 @@ class GaugeDepthController:
         self.matched = False
         self.outcome = "running"
         self.started_from = "uniform velocity V0"
+        if self.delay + AVERAGING_S > 0.5 * t_end:
+            # Near-critical inflow: V - c is small and a change needs most of the run to reach
+            # the gauge. Matching would hold off steady-state detection to no purpose.
+            self._finish(False, f"not attempted: the slow characteristic (V - c = {slow_speed:.3g} m/s) needs "
+                                f"{self.delay:.3g} s to reach the gauge, more than half of t_end = {t_end:.3g} s")
 
     def start_from(self, particles: int, sim, source: str) -> None:
         """Begin from a known column (the cache) instead of the energy-matched guess."""
