@@ -92,6 +92,11 @@ class TimeConfig:
     steady_tolerance_dp: float = 1.0
     """Agreement tolerance of window means, in units of dp [1]: a wall elevation is the highest
     particle of a band, so it moves in steps of about dp and its mean is known to about that."""
+    steady_noise_z: float = 2.0
+    """Allowance for a signal's own fluctuation [1]: window means also agree when they differ by
+    less than this many standard errors of their difference (0 = the dp tolerance alone). A
+    helical wave keeps the inner-wall elevation swinging by several dp at fine spacings, so a
+    fixed tolerance in dp would never call such a flow steady."""
 
 
 @dataclass(frozen=True)
@@ -177,6 +182,7 @@ def validate(config: RunConfig, allow_unsafe=()) -> RunConfig:
     _check("time.steady_window", t.steady_window, t.steady_window > 0,
            "> 0 s (a window shorter than output_interval holds one sample)")
     _check("time.steady_tolerance_dp", t.steady_tolerance_dp, t.steady_tolerance_dp > 0, "> 0")
+    _check("time.steady_noise_z", t.steady_noise_z, 0 <= t.steady_noise_z <= 5, "[0, 5]")
     o = config.output
     if not isinstance(o.vtk_snapshots, bool):
         raise ConfigError(f"output.vtk_snapshots = {o.vtk_snapshots!r} has the wrong type: allowed true or false")

@@ -62,7 +62,7 @@ class Recorder:
         self.earliest_stop = max(t.min_time, 1.5 * transit)
         min_samples = int(math.ceil(self.earliest_stop / t.output_interval)) + 1
         self.watched = np.flatnonzero(np.isin(self.kinds, ("gauge", "bend")))
-        self.detector = SteadyDetector(window, t.steady_tolerance_dp * dp, min_samples)
+        self.detector = SteadyDetector(window, t.steady_tolerance_dp * dp, min_samples, t.steady_noise_z)
         self.window = window
         self.speed_limit = SPEED_BLOWUP_FACTOR * self.config.scene.max_flow_speed(self.config)
         self.particle_volume = dp**3

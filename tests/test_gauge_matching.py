@@ -67,7 +67,6 @@ def supercritical_depth(energy):
         return Q * Q * float(top_width(h, D)) / (G * float(flow_area(h, D)) ** 3)
 
     lo, hi = 1e-4, 0.99 * D
-    critical = lo
     for _ in range(80):  # critical depth: F = 1
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if froude2(mid) > 1.0 else (lo, mid)
@@ -101,6 +100,15 @@ class Plant:
         return {"depth": np.array([supercritical_depth(self.energy - self.LOSS)])}
 
 
+def make_controller(plant, dp, distance=0.3, slow_speed=1.16, max_corrections=3, t_end=math.inf):
+    first = uniform_velocity_column(D, dp, 2 * dp, H0, Q, G)
+    plant.energy = first.energy(Q, dp, G)
+    return GaugeDepthController(
+        plant, plant, first, diameter=D, dp=dp, offset=2 * dp, h0=H0, discharge=Q, gravity=G,
+        density_args=(1000.0, 1000.0 * 900 / 7, 7.0, G), distance=distance, slow_speed=slow_speed,
+        tolerance=0.02, max_corrections=max_corrections, t_end=t_end)
+
+
 def drive(controller, plant, t_end, dt=1e-3):
     while plant.time < t_end and not controller.done:
         plant.time += dt
@@ -110,12 +118,7 @@ def drive(controller, plant, t_end, dt=1e-3):
 @pytest.mark.parametrize("dp", [0.01, 0.0075])
 def test_controller_matches_h0_through_an_unknown_head_loss(dp):
     plant = Plant(dp)
-    first = uniform_velocity_column(D, dp, 2 * dp, H0, Q, G)
-    plant.energy = first.energy(Q, dp, G)
-    controller = GaugeDepthController(
-        plant, plant, first, diameter=D, dp=dp, offset=2 * dp, h0=H0, discharge=Q, gravity=G,
-        density_args=(1000.0, 1000.0 * 900 / 7, 7.0, G), distance=0.3, slow_speed=1.16, tolerance=0.02,
-        max_corrections=3)
+    controller = make_controller(plant, dp)
     drive(controller, plant, 5.0)
     assert controller.done and controller.matched, controller.record()
     assert abs(supercritical_depth(plant.energy - Plant.LOSS) / H0 - 1.0) <= 0.02
@@ -131,12 +134,7 @@ def test_controller_says_so_when_it_cannot_match():
     dp = 0.01
     plant = Plant(dp)
     plant.LOSS = 0.2  # no column on the branch can make up for this
-    first = uniform_velocity_column(D, dp, 2 * dp, H0, Q, G)
-    plant.energy = first.energy(Q, dp, G)
-    controller = GaugeDepthController(
-        plant, plant, first, diameter=D, dp=dp, offset=2 * dp, h0=H0, discharge=Q, gravity=G,
-        density_args=(1000.0, 1000.0 * 900 / 7, 7.0, G), distance=0.3, slow_speed=1.16, tolerance=0.02,
-        max_corrections=2)
+    controller = make_controller(plant, dp, max_corrections=2)
     drive(controller, plant, 5.0)
     assert controller.done and not controller.matched and controller.corrections <= 2
     assert controller.record()["outcome"] != "matched"
@@ -165,9 +163,5 @@ def test_near_critical_inflow_is_not_matched_and_says_why():
     # down at once (so that steady-state detection is not held) and say why.
     dp = 0.01
     plant = Plant(dp)
-    first = uniform_velocity_column(D, dp, 2 * dp, H0, Q, G)
-    controller = GaugeDepthController(
-        plant, plant, first, diameter=D, dp=dp, offset=2 * dp, h0=H0, discharge=Q, gravity=G,
-        density_args=(1000.0, 1000.0 * 900 / 7, 7.0, G), distance=0.25, slow_speed=0.2, tolerance=0.02,
-        max_corrections=3, t_end=1.2)
+    controller = make_controller(plant, dp, distance=0.25, slow_speed=0.2, t_end=1.2)
     assert controller.done and not controller.matched and "not attempted" in controller.record()["outcome"]

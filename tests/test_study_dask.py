@@ -180,3 +180,59 @@ def test_sigkill_of_the_client_then_rerun_finishes_only_the_missing_runs(tmp_pat
         end_group(proc)
     assert proc.returncode == -signal.SIGKILL
     check_rerun_finishes_exactly_the_rest(path, out, ledger, monkeypatch)
+
+
+REAL = """
+[study]
+name = "real"
+scene = "scenes/tiny.toml"
+
+[grid]
+numerics.alpha = [0.0, 0.1]
+scene.froude = [2.5, 3.0]
+"""
+
+TINY = """
+[scene]
+name = "pipe_bend"
+upstream_length = 0.3
+downstream_length = 0.2
+gauge_distance = 0.1
+h0_over_D = 0.5
+
+[fluid]
+sound_speed = 35.0
+
+[numerics]
+dp = 0.02
+
+[time]
+t_end = 0.25
+stop_when_steady = false
+"""
+
+
+def test_four_real_sph_runs_complete_on_a_local_cluster(tmp_path):
+    # The machinery tests above use a fake run; this one runs the real solver on the workers
+    # (tiny coarse runs, about 10 s each), so that a study really computes on dask end to end.
+    (tmp_path / "scenes").mkdir()
+    (tmp_path / "scenes" / "tiny.toml").write_text(TINY)
+    (tmp_path / "real.toml").write_text(REAL)
+    study = load_study(tmp_path / "real.toml")
+    executor = DaskExecutor(workers=2, threads_per_worker=1, dashboard_address=None)
+    try:
+        result = sweep(study, tmp_path / "results", executor=executor, progress=quiet())
+    finally:
+        executor.close()
+    assert result.exit_code == 0
+    assert sorted(o.state for o in result.outcomes.values()) == ["complete"] * 4
+    import xarray as xr
+
+    from sphflow.io.runfile import read_run_file
+
+    for spec in study.runs:
+        ds = read_run_file(tmp_path / "results" / "real" / "runs" / f"{spec.run_id}.nc")
+        assert ds.attrs["run_id"] == spec.run_id and int(ds.attrs["steps"]) > 100
+        assert float(ds["time"][-1]) == pytest.approx(0.25, abs=0.011)
+    with xr.open_dataset(tmp_path / "results" / "real" / "study.nc") as agg:
+        assert agg.sizes["run"] == 4

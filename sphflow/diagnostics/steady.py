@@ -2,17 +2,24 @@
 
 The probes are stationary when the mean over the latest window and the mean over the window
 before it differ by less than a tolerance for every probe signal (a signal that is NaN in both
-windows, such as a dry wall band, agrees with itself). With W samples per window, the run is
+windows, such as a dry wall band, agrees with itself). The tolerance is a fixed part (the
+resolution of the signal, about dp for a wall elevation) plus z standard errors of the
+difference of the two means, sqrt((s_old^2 + s_new^2) / W), so that a flow whose signals keep
+fluctuating (the inner wall under a helical wave) is steady once its means stop drifting
+beyond their own sampling noise. The standard error treats the W samples as independent;
+they are correlated, so it is an underestimate and the test is stricter than a formal z-test. With W samples per window, the run is
 steady at sample k when both windows [k-2W, k-W) and [k-W, k) agree; the steady window, over
 which results are averaged, is then [k-2W, k).
 """
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 
-def window_means_agree(signals: np.ndarray, window: int, tolerance) -> bool:
+def window_means_agree(signals: np.ndarray, window: int, tolerance, noise_z: float = 0.0) -> bool:
     """signals: (samples, n) array; tolerance: scalar or (n,). True if the last two windows agree."""
     if window < 1 or signals.shape[0] < 2 * window:
         return False
@@ -28,15 +35,21 @@ def window_means_agree(signals: np.ndarray, window: int, tolerance) -> bool:
         return False
     gap = np.abs(newer_mean - older_mean)
     tol = np.broadcast_to(np.asarray(tolerance, dtype=np.float64), gap.shape)
+    if noise_z > 0.0:
+        with warnings.catch_warnings():  # all-NaN (dry) signals have no spread; they agree anyway
+            warnings.simplefilter("ignore", RuntimeWarning)
+            spread = np.sqrt((np.nanvar(older, axis=0) + np.nanvar(newer, axis=0)) / window)
+        tol = tol + noise_z * np.where(np.isfinite(spread), spread, 0.0)
     return bool(np.all(all_nan | (gap <= tol)))
 
 
 class SteadyDetector:
     """Feed it one signal vector per sample; it says when the last 2 windows agree."""
 
-    def __init__(self, window: int, tolerance, min_samples: int = 0):
+    def __init__(self, window: int, tolerance, min_samples: int = 0, noise_z: float = 0.0):
         self.window = int(window)
         self.tolerance = tolerance
+        self.noise_z = float(noise_z)
         self.min_samples = int(min_samples)
         self.rows: list[np.ndarray] = []
         self.steady_at: int | None = None  # index of the first sample after the steady window
@@ -45,7 +58,7 @@ class SteadyDetector:
     def add(self, signal) -> bool:
         self.rows.append(np.asarray(signal, dtype=np.float64).ravel())
         if self.steady_at is None and len(self.rows) >= max(self.min_samples, self.first + 2 * self.window):
-            if window_means_agree(np.stack(self.rows[self.first:]), self.window, self.tolerance):
+            if window_means_agree(np.stack(self.rows[self.first:]), self.window, self.tolerance, self.noise_z):
                 self.steady_at = len(self.rows)
         return self.steady_at is not None
 
