@@ -91,6 +91,11 @@ def test_wall_spacing_and_no_fluid_in_wall_band():
     ({"buffer_offset_dp": -0.5}, "scene.buffer_offset_dp"),
     ({"upstream_length": 0.02}, "scene.upstream_length"),
     ({"downstream_length": 0.02}, "scene.downstream_length"),
+    ({"gauge_tolerance": 0.0}, "scene.gauge_tolerance"),
+    ({"gauge_tolerance": 0.5}, "scene.gauge_tolerance"),
+    ({"gauge_corrections": 0}, "scene.gauge_corrections"),
+    ({"match_gauge": "yes"}, "scene.match_gauge"),
+    ({"buffer_rows": 40}, "scene.buffer_rows"),
 ])
 def test_bad_input_is_named_before_compute(override, parameter, monkeypatch):
     def no_build(*args, **kwargs):
@@ -128,3 +133,37 @@ def test_particle_and_mass_balance_is_exact(mode):
     assert np.all(st.mass == mass[0]) and np.all(mass == mass[0])
     if mode == "preload":
         assert int(np.count_nonzero(kinds == GONE)) == outflow.left_outflow + lost
+
+
+def test_replacing_the_buffer_column_keeps_its_slices_and_leaves_the_fluid_alone():
+    # What the gauge-depth match does mid-run: every buffer slice is refilled in place with the
+    # new pattern at the new speed, the fluid is not touched, and the balance stays exact.
+    from sphflow.scenes.gauge_matching import column_with
+
+    scene = StraightPipe(length=0.3, gauge_distance=0.1, match_gauge=False)
+    config = RunConfig(scene=scene, numerics=NumericsConfig(dp=DP), time=TimeConfig(t_end=0.08))
+    sim, setup = build_simulation(config)
+    info = setup.info
+    inflow, outflow = info["inflow"], info["outflow"]
+    fluid0 = sim.state.count(FLUID)
+    sim.run(0.03)
+    st = sim.state
+    buffer = st.kind[: st.n_total] == BUFFER
+    slices = np.unique(np.round(st.x[: st.n_total][buffer], 9))
+    fluid = st.kind[: st.n_total] == FLUID
+    fluid_before = {k: getattr(st, k)[: st.n_total][fluid].copy() for k in ("pid", "x", "z", "vx", "rho")}
+    old = info["particles_per_buffer_slice"]
+    new = column_with(scene.diameter, DP, scene.buffer_offset_dp * DP, old - 2)
+    velocity = info["discharge"] / (new.particles * DP * DP)
+    inflow.replace_column(new.template, new.density(1000.0, config.fluid.tait_b, 7.0, 9.81), velocity, sim)
+    buffer = st.kind[: st.n_total] == BUFFER
+    assert np.array_equal(np.unique(np.round(st.x[: st.n_total][buffer], 9)), slices)
+    assert np.count_nonzero(buffer) == len(slices) * new.particles
+    assert np.all(st.vx[: st.n_total][buffer] == velocity)
+    fluid = st.kind[: st.n_total] == FLUID
+    for key, values in fluid_before.items():
+        assert np.array_equal(getattr(st, key)[: st.n_total][fluid], values)
+    sim.run(0.08)
+    fluid_now = int(np.count_nonzero(st.kind[: st.n_total] == FLUID))
+    lost = sim.lost_left_domain + sim.lost_bad_density
+    assert fluid_now == fluid0 + inflow.entered - outflow.left_outflow - lost
