@@ -108,7 +108,10 @@ def test_a_matched_column_is_cached_and_the_next_run_of_that_inflow_starts_from_
         base = tiny_bend()
         scene = PipeBend(upstream_length=0.3, downstream_length=0.2, gauge_distance=0.1, h0_over_D=0.5, froude=3.0,
                          deflection_deg=deflection, gauge_tolerance=0.2)
-        return RunConfig(scene=scene, fluid=base.fluid, numerics=base.numerics, time=base.time)
+        # 0.55 s: the controller only starts when its first measurement (0.26 s here) fits in
+        # half the run
+        time = TimeConfig(t_end=0.55, output_interval=0.01, stop_when_steady=False)
+        return RunConfig(scene=scene, fluid=base.fluid, numerics=base.numerics, time=time)
 
     cache = tmp_path / "cache"
     run_one(config(45.0), tmp_path / "a.nc", gauge_cache=cache)

@@ -21,6 +21,7 @@ that made them, so that a reader can check every call:
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
@@ -51,7 +52,8 @@ def classify(*, window: slice, theta_deg: np.ndarray, section_kind: np.ndarray, 
 
     crown = np.asarray(crown_wetted[window], dtype=np.float64)
     crown_share = crown.mean(axis=0) if crown.size else np.zeros(len(theta_deg))
-    with np.errstate(invalid="ignore"):
+    with warnings.catch_warnings():  # a dry wall band is NaN throughout: its mean is NaN, as meant
+        warnings.simplefilter("ignore", RuntimeWarning)
         elevation = np.nanmean(surface_elevation[window], axis=0) if surface_elevation[window].size else \
             np.full((len(theta_deg), 2), np.nan)
         gauge = float(np.nanmean(gauge_depth[window])) if np.isfinite(gauge_depth[window]).any() else math.nan
