@@ -287,9 +287,9 @@ def gauge_matching_record(config, info) -> str:
     if getattr(scene, "buffer_rows", 0):
         why = "off: buffer_rows set by hand"
     elif getattr(scene, "inflow_mode", "") == "preload":
-        why = "off: a preloaded column cannot change; energy matching only"
+        why = "off: a preloaded column cannot change; the column moves at the uniform-flow velocity V0"
     else:
-        why = "off: scene.match_gauge = false; energy matching only"
+        why = "off: scene.match_gauge = false; the column moves at the uniform-flow velocity V0"
     return json.dumps({"outcome": why, "matched": False, "particles_per_slice": info.get("particles_per_buffer_slice")})
 
 

@@ -109,8 +109,10 @@ def sweep_in_subprocess(study: Path, out: Path, ledger: Path, sleep: float, *ext
                PYTHONPATH=os.pathsep.join([str(TESTS), str(REPO), os.environ.get("PYTHONPATH", "")]))
     command = [sys.executable, "-m", "sphflow.study", "sweep", str(study), "--out", str(out),
                "--run-function", "test_study_fakes:fake_run", *extra]
+    # SIGINT back to its default in the child: a test run started in the background (nohup,
+    # "cmd &" in a script) inherits SIGINT ignored, and Python then never raises KeyboardInterrupt
     return subprocess.Popen(command, env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def wait_for_runs(runs: Path, proc: subprocess.Popen, complete: int, corrupt: int, timeout: float = 60) -> None:

@@ -64,8 +64,8 @@ class ConduitInflow:
     """Rows of the buffer column, set by hand; 0 = chosen automatically (see match_gauge)."""
     match_gauge: bool = True
     """With buffer_rows = 0 and inflow_mode = 'recycle': adjust the column during spin-up until the
-    measured gauge depth is h0 (otherwise the column's specific energy is only matched to uniform
-    flow at h0)."""
+    measured gauge depth is h0 (otherwise the column moves at the uniform-flow velocity V0, the
+    seed's choice, and the gauge depth is only recorded)."""
     gauge_tolerance: float = 0.02
     """Relative tolerance of the gauge-depth match, |h_gauge / h0 - 1|."""
     gauge_corrections: int = 3
@@ -142,7 +142,10 @@ def resolve_inflow(scene, config: RunConfig) -> InflowSpec:
     discharge = float(discharge_from_froude(scene.froude, h0, D, g))
     offset = scene.buffer_offset_dp * dp
     if scene.buffer_rows:
-        column = full_rows_column(D, dp, offset, scene.buffer_rows)
+        try:
+            column = full_rows_column(D, dp, offset, scene.buffer_rows)
+        except ValueError as err:
+            raise ConfigError(f"scene.buffer_rows = {scene.buffer_rows!r} is out of range: {err}") from None
     else:
         column = uniform_velocity_column(D, dp, offset, h0, discharge, g)
     match = scene.match_gauge and not scene.buffer_rows and scene.inflow_mode == "recycle"
