@@ -199,7 +199,7 @@ class GaugeDepthController:
                                 f"{self.delay:.3g} s to reach the gauge, more than half of t_end = {t_end:.3g} s")
 
     def start_from(self, particles: int, sim, source: str) -> None:
-        """Begin from a known column (the cache) instead of the energy-matched guess."""
+        """Begin from a known column (the cache) instead of the V0 column."""
         self._apply(column_with(self.diameter, self.dp, self.offset, particles), sim)
         self.last_change = sim.time
         self.started_from = source
