@@ -169,10 +169,12 @@ def run_one(config: RunConfig, run_path, log_path=None, reference_profile=None,
     recorder = Recorder(config, setup, initial_fluid=sim.state.count(FLUID))
     controller = setup.info.get("gauge_controller")
     cache = GaugeCache(gauge_cache if gauge_cache is not None else run_path.parent / "gauge_cache")
-    key = inflow_key(config) if controller is not None else ""
-    cached = cache.lookup(key) if controller is not None else None
-    if cached is not None:
-        controller.start_from(cached["particles_per_slice"], sim, f"cache {cache.path(key)}")
+    key, cached = "", None
+    if controller is not None:
+        key = inflow_key(config)
+        cached = cache.lookup(key)
+        if cached is not None:
+            controller.start_from(cached["particles_per_slice"], sim, f"cache {cache.path(key)}")
     show = _progress_printer(sys.stderr, config.time.t_end) if progress else None
     snapshots = _snapshot_writer(config, run_path, sim) if config.output.vtk_snapshots else None
 

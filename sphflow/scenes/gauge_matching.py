@@ -41,7 +41,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..hydraulics import flow_area, top_width
+from ..hydraulics import classical_froude_number
 from ..sph.eos import hydrostatic_density
 from .pipe_geometry import water_column
 
@@ -161,8 +161,7 @@ def uniform_velocity_column(diameter: float, dp: float, offset: float, h0: float
 
 def energy_slope(depth: float, diameter: float, discharge: float, gravity: float) -> float:
     """dE/dh = 1 - F^2 at fixed discharge (negative for supercritical flow)."""
-    area, width = float(flow_area(depth, diameter)), float(top_width(depth, diameter))
-    return 1.0 - discharge * discharge * width / (gravity * area**3)
+    return 1.0 - float(classical_froude_number(discharge, depth, diameter, gravity)) ** 2
 
 
 class GaugeDepthController:

@@ -123,12 +123,19 @@ class BufferInflow:
         self.template_yz = np.ascontiguousarray(template_yz, dtype=np.float64)
         self.template_rho = np.ascontiguousarray(template_rho, dtype=np.float64)
         self.velocity = float(velocity)
+        self._place_slices(sim, slices)
+
+    def _place_slices(self, sim, x_slices) -> None:
+        """Fill GONE slots with one slice of the current column at each x of ``x_slices``."""
+        s = sim.state
         k = len(self.template_yz)
-        free = np.flatnonzero(s.kind[:n] == GONE)
-        if len(free) < k * len(slices):
-            raise NumericalFailure(f"inflow particle pool exhausted at t = {sim.time:.4g} s: {len(free)} free "
-                                   f"slots, {k * len(slices)} needed for the new buffer column")
-        for m, x_slice in enumerate(slices):
+        free = np.flatnonzero(s.kind[: s.n_total] == GONE)
+        if len(free) < k * len(x_slices):  # a gap in the column would silently change the inflow
+            raise NumericalFailure(
+                f"inflow particle pool exhausted at t = {sim.time:.4g} s: {len(free)} free slots, "
+                f"{k * len(x_slices)} needed for {len(x_slices)} slice(s) of {k} (more fluid stays in the "
+                f"domain than the scene allowed for)")
+        for m, x_slice in enumerate(x_slices):
             z_slice = self.template_yz[:, 1] + self.slope * (self.x_in - x_slice)
             place_slice(free[m * k:(m + 1) * k], self.template_yz[:, 0], z_slice, self.template_rho,
                         float(x_slice), self.velocity, -self.slope * self.velocity, self.particle_mass,
@@ -141,18 +148,12 @@ class BufferInflow:
         self.x_tail += self.velocity * dt
         if self.mode != "recycle":
             return
-        k = len(self.template_yz)
+        new_slices = []
         while self.x_tail - self.dp >= self.x_in - self.buffer_length:
-            free = np.flatnonzero(s.kind[:n] == GONE)
-            if len(free) < k:  # a gap in the column would silently change the inflow
-                raise NumericalFailure(
-                    f"inflow particle pool exhausted at t = {sim.time:.4g} s: {len(free)} free slots, "
-                    f"{k} needed per slice (more fluid stays in the domain than the scene allowed for)")
             self.x_tail -= self.dp
-            z_slice = self.template_yz[:, 1] + self.slope * (self.x_in - self.x_tail)
-            place_slice(free[:k], self.template_yz[:, 0], z_slice, self.template_rho,
-                        self.x_tail, self.velocity, -self.slope * self.velocity, self.particle_mass,
-                        s.x, s.y, s.z, s.vx, s.vy, s.vz, s.rho, s.mass, s.kind)
+            new_slices.append(self.x_tail)
+        if new_slices:
+            self._place_slices(sim, new_slices)
 
 
 class PlaneOutflow:
