@@ -111,6 +111,7 @@ BAD = [
     ("t_end_neg", cfg(time=TimeConfig(t_end=-1.0)), "time.t_end", -1.0, "> 0"),
     ("output_interval_gt_t_end", cfg(time=TimeConfig(t_end=0.5, output_interval=0.6)), "time.output_interval",
      0.6, "(0, t_end = 0.5]"),
+    ("steady_noise_z_neg", cfg(time=TimeConfig(steady_noise_z=-1.0)), "time.steady_noise_z", -1.0, "[0, 5]"),
     ("dims_4_tank", cfg(scene=HydrostaticTank(dims=4)), "scene.dims", 4, "2 or 3"),
     ("dims_4_dam_break", cfg(scene=DamBreak2D(dims=4)), "scene.dims", 4, "allowed 2"),
     ("dims_3_dam_break", cfg(scene=DamBreak2D(dims=3)), "scene.dims", 3, "allowed 2"),
