@@ -98,7 +98,8 @@ def _bench(args) -> int:
     from . import bench
 
     bench.main(dp=args.dp, steps=args.steps, json_path=args.json, threads=args.threads,
-               pair_loop=args.pair_loop, compare=args.compare)
+               pair_loop=args.pair_loop, compare=args.compare, scaling=args.scaling,
+               settle=args.settle)
     return 0
 
 
@@ -138,6 +139,12 @@ def build_parser() -> argparse.ArgumentParser:
                        help="rate summation: symmetric (default, each pair once) or the reference gather loop")
     bench.add_argument("--compare", action="store_true",
                        help="measure both pair loops one after the other in this run")
+    bench.add_argument("--settle", type=float, default=0.2, metavar="SECONDS",
+                       help="simulated time run before timing, so that the flow is developed (default 0.2 s; "
+                            "0 times the starting lattice, which flatters the figures)")
+    bench.add_argument("--scaling", type=float, default=0.0, metavar="K",
+                       help="also run the scene K times as wide (about K times the particles, same dp), "
+                            "alternated twice, and print the cost ratio against the linear target")
     bench.set_defaults(func=_bench)
     for module in ("sphflow.study.cli", "sphflow.report.cli"):
         try:

@@ -197,7 +197,8 @@ def run_one(config: RunConfig, run_path, log_path=None, reference_profile=None,
     ds, summary = _results_dataset(config, setup, sim, recorder, failure, reference, reference_profile, wall)
     ds.attrs["allow_unsafe"] = json.dumps(list(allow_unsafe))
     write_run_file(ds, run_path)
-    if controller is not None and controller.matched and not failure and cached is None:
+    # A cached start that had to correct further found a better column: it replaces the entry.
+    if controller is not None and controller.matched and not failure and (cached is None or controller.corrections):
         try:
             cache.store(key, {**controller.record(), "run_id": run_id(config)})
         except OSError as err:  # a cache that cannot be written costs time, never a result

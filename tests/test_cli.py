@@ -36,3 +36,22 @@ def test_check_dam_break_writes_picture_and_tables(tmp_path):
 def test_check_rejects_too_coarse_spacing(capsys):
     assert main(["check", "dam_break", "--divisions", "2"]) == 2
     assert "--divisions = 2 is out of range" in capsys.readouterr().err
+
+
+def test_bench_scaling_reports_ratios_of_a_wider_scene(tmp_path, capsys):
+    out = tmp_path / "scaling.json"
+    assert main(["bench", "--dp", "0.05", "--steps", "2", "--scaling", "3", "--json", str(out)]) == 0
+    fig = json.loads(out.read_text())
+    runs, summary = fig["runs"], fig["scaling"]
+    assert [r["width_factor"] for r in runs] == [1.0, 3.0, 1.0, 3.0]
+    # Everything but the two side walls is three times as wide; at this coarse dp those walls
+    # are a large share of the particles, so the ratio is below 3 but well above 2.
+    assert 2.0 < summary["particle_ratio"] < 3.0
+    assert summary["particle_ratio"] == pytest.approx(runs[1]["particles"] / runs[0]["particles"])
+    assert len(summary["cost_per_particle_step_ratios"]) == 2
+    assert "cost per particle-step" in capsys.readouterr().out
+
+
+def test_bench_rejects_bad_scaling_before_compute(capsys):
+    assert main(["bench", "--scaling", "0.5"]) == 2
+    assert "--scaling = 0.5 is out of range" in capsys.readouterr().err
