@@ -22,12 +22,12 @@ Comparisons run in one process and alternate: each scene is settled once, then t
 blocks take turns (A, B, A, B, ...), so that a change in the machine's load falls on both.
 
 ``--compare`` times the symmetric pair loop against the reference gather loop on the same
-settled flow. ``--scaling K`` checks that the cost per step grows linearly with the particle
-count: the same scene widened K times across the flow (tank, water column and obstacle all K
-times as wide, at the same dp) holds about K times the particles with the same mix of fluid,
-free surface and wall, so any growth of the cost per particle-step beyond 1 is the code's, not
-the scene's. Refining dp instead also changes that mix (more neighbours per particle as the
-surface and wall shares fall), which says nothing about the code.
+settled flow. ``--scaling K`` checks that the cost per step grows linearly with the problem:
+the same scene widened K times across the flow (tank, water column and obstacle K times as
+wide, at the same dp) against the scene itself. Only the two side walls do not widen, so the
+wider scene has a larger fluid share and more neighbours per particle; the cost is therefore
+given per particle-step and per pair interaction, and the second is the code's own growth.
+Refining dp instead would change the mix much more (surface and wall shares fall as dp).
 """
 
 from __future__ import annotations
@@ -179,28 +179,46 @@ def format_figures(fig: dict) -> str:
 
 
 def scaling_figures(base: list[dict], wide: list[dict]) -> dict:
-    """Ratios of the widened scene's cost to the base scene's, one per alternation."""
+    """Ratios of the widened scene's cost to the base scene's, one per alternation.
+
+    The cost per step is compared with the particle count and with the pair interactions per
+    step: widening leaves the two side walls as they are, so the wider scene has a larger fluid
+    share and more neighbours per particle, and only the cost per pair interaction isolates the
+    code's own growth.
+    """
     particle_ratio = wide[0]["particles"] / base[0]["particles"]
     time_ratios = [w["seconds_per_step"] / b["seconds_per_step"] for b, w in zip(base, wide)]
+    pair_ratios = [(w["pair_interactions"] / w["steps"]) / (b["pair_interactions"] / b["steps"])
+                   for b, w in zip(base, wide)]
     return {
         "width_factor": wide[0]["width_factor"],
         "particle_ratio": particle_ratio,
+        "pair_interactions_per_step_ratios": pair_ratios,
         "time_per_step_ratios": time_ratios,
         "cost_per_particle_step_ratios": [t / particle_ratio for t in time_ratios],
-        "allowed_cost_per_particle_step_ratio": SCALING_ALLOWANCE,
+        "cost_per_pair_interaction_ratios": [t / q for t, q in zip(time_ratios, pair_ratios)],
+        "allowed_cost_ratio": SCALING_ALLOWANCE,
     }
 
 
 def format_scaling(fig: dict) -> str:
-    times = ", ".join(f"{t:.2f}x" for t in fig["time_per_step_ratios"])
-    costs = ", ".join(f"{c:.3f}" for c in fig["cost_per_particle_step_ratios"])
-    worst = max(fig["cost_per_particle_step_ratios"])
-    verdict = "within" if worst <= fig["allowed_cost_per_particle_step_ratio"] else "OVER"
+    def listed(key, fmt):
+        return ", ".join(format(v, fmt) for v in fig[key])
+
+    allowed = fig["allowed_cost_ratio"]
+
+    def verdict(key):
+        return "within" if max(fig[key]) <= allowed else "over"
+
     return "\n".join([
-        f"scaling (scene {fig['width_factor']:g}x as wide, same dp)",
-        f"  particles                {fig['particle_ratio']:.2f}x",
-        f"  time per step            {times} (each alternation)",
-        f"  cost per particle-step   {costs} ({verdict} the target <= {fig['allowed_cost_per_particle_step_ratio']:.3f})",
+        f"scaling (scene {fig['width_factor']:g}x as wide, same dp; one figure per alternation)",
+        f"  particles                  {fig['particle_ratio']:.2f}x",
+        f"  pair interactions / step   {listed('pair_interactions_per_step_ratios', '.2f')}x",
+        f"  time per step              {listed('time_per_step_ratios', '.2f')}x",
+        f"  cost per particle-step     {listed('cost_per_particle_step_ratios', '.3f')} "
+        f"({verdict('cost_per_particle_step_ratios')} the linear target <= {allowed:.3f})",
+        f"  cost per pair interaction  {listed('cost_per_pair_interaction_ratios', '.3f')} "
+        f"({verdict('cost_per_pair_interaction_ratios')} the linear target <= {allowed:.3f})",
     ])
 
 

@@ -48,8 +48,11 @@ def test_bench_scaling_reports_ratios_of_a_wider_scene(tmp_path, capsys):
     # are a large share of the particles, so the ratio is below 3 but well above 2.
     assert 2.0 < summary["particle_ratio"] < 3.0
     assert summary["particle_ratio"] == pytest.approx(runs[1]["particles"] / runs[0]["particles"])
-    assert len(summary["cost_per_particle_step_ratios"]) == 2
-    assert "cost per particle-step" in capsys.readouterr().out
+    assert len(summary["cost_per_particle_step_ratios"]) == len(summary["cost_per_pair_interaction_ratios"]) == 2
+    block_pairs = [r["pair_interactions"] / r["steps"] for r in runs]
+    assert summary["pair_interactions_per_step_ratios"][0] == pytest.approx(block_pairs[1] / block_pairs[0])
+    printed = capsys.readouterr().out
+    assert "cost per particle-step" in printed and "cost per pair interaction" in printed
 
 
 def test_bench_rejects_bad_scaling_before_compute(capsys):
