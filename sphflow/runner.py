@@ -174,7 +174,11 @@ def run_one(config: RunConfig, run_path, log_path=None, reference_profile=None,
         key = inflow_key(config)
         cached = cache.lookup(key)
         if cached is not None:
-            controller.start_from(cached["particles_per_slice"], sim, f"cache {cache.path(key)}")
+            try:
+                controller.start_from(cached["particles_per_slice"], sim, f"cache {cache.path(key)}")
+            except ValueError as err:  # an entry that does not fit this lattice (edited by hand): a miss
+                print(f"sphflow: gauge cache entry {cache.path(key)} ignored ({err})", file=sys.stderr)
+                cached = None
     show = _progress_printer(sys.stderr, config.time.t_end) if progress else None
     snapshots = _snapshot_writer(config, run_path, sim) if config.output.vtk_snapshots else None
 

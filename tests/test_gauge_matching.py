@@ -10,7 +10,9 @@
   in the straight pipe at dp = 10 mm the 96-particle column, E = 0.390 m, gave a gauge depth of
   0.0915 m, where frictionless flow of the same Q has E = 0.29 m). The controller must match h0 to its
   tolerance in at most its allowed corrections, and wait at least its delay plus its averaging
-  window after each change before the next decision.
+  window after each change before the next decision. Where the tolerance is finer than the
+  lattice's columns, every correction must still move the way the gauge asks, and the
+  controller must end on the closer of the two columns that bracket h0.
 - Cache keys: the bend does not enter, the spacing and Fr0 do; a damaged cache file reads as absent.
 """
 
@@ -100,13 +102,13 @@ class Plant:
         return {"depth": np.array([supercritical_depth(self.energy - self.LOSS)])}
 
 
-def make_controller(plant, dp, distance=0.3, slow_speed=1.16, max_corrections=3, t_end=math.inf):
+def make_controller(plant, dp, distance=0.3, slow_speed=1.16, max_corrections=3, t_end=math.inf, tolerance=0.02):
     first = uniform_velocity_column(D, dp, 2 * dp, H0, Q, G)
     plant.energy = first.energy(Q, dp, G)
     return GaugeDepthController(
         plant, plant, first, diameter=D, dp=dp, offset=2 * dp, h0=H0, discharge=Q, gravity=G,
         density_args=(1000.0, 1000.0 * 900 / 7, 7.0, G), distance=distance, slow_speed=slow_speed,
-        tolerance=0.02, max_corrections=max_corrections, t_end=t_end)
+        tolerance=tolerance, max_corrections=max_corrections, t_end=t_end)
 
 
 def drive(controller, plant, t_end, dt=1e-3):
@@ -128,6 +130,28 @@ def test_controller_matches_h0_through_an_unknown_head_loss(dp):
         later = [t for t in decisions if t > change]
         assert later and later[0] - change >= controller.delay + AVERAGING_S - 2e-3
     json.dumps(controller.record())  # what the run file keeps is plain JSON
+
+
+@pytest.mark.parametrize("loss", [0.08, 0.12, 0.14])
+def test_every_correction_moves_the_way_the_gauge_asks_and_keeps_the_closer_column(loss):
+    # A tolerance (0.2%) finer than the columns of the dp = 10 mm lattice are apart, so h0 ends
+    # between two columns. Each correction must move towards fewer particles when the gauge is
+    # too deep and more when too shallow, even where the capped energy step is finer than one
+    # column; and the controller must stop on the closer of the two bracketing columns.
+    dp = 0.01
+    plant = Plant(dp)
+    plant.LOSS = loss
+    controller = make_controller(plant, dp, max_corrections=10, tolerance=0.002)
+    drive(controller, plant, 30.0)
+    assert controller.done and not controller.matched and "between" in controller.outcome, controller.record()
+    history = controller.history
+    assert len(history) >= 2
+    for before, after in zip(history, history[1:]):
+        too_deep = before["gauge_depth_m"] > H0
+        assert (after["particles_per_slice"] < before["particles_per_slice"]) == too_deep, history
+    closest = min(history, key=lambda h: abs(h["gauge_depth_m"] - H0))
+    assert controller.column.particles == closest["particles_per_slice"]
+    assert supercritical_depth(plant.energy - loss) == pytest.approx(closest["gauge_depth_m"])
 
 
 def test_controller_says_so_when_it_cannot_match():

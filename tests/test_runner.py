@@ -16,6 +16,7 @@ import pytest
 
 from sphflow.config import ConfigError, FluidConfig, NumericsConfig, RunConfig, TimeConfig, run_id
 from sphflow.diagnostics.loss import profile_cv_rmse
+from sphflow.io.gauge_cache import GaugeCache, inflow_key
 from sphflow.io.runfile import read_run_file
 from sphflow.runner import run_one
 from sphflow.scenefile import config_from_mapping
@@ -123,3 +124,27 @@ def test_a_matched_column_is_cached_and_the_next_run_of_that_inflow_starts_from_
     second = json.loads(read_run_file(tmp_path / "b.nc").attrs["gauge_matching"])
     assert second["started_from"].startswith("cache ") and second["corrections"] == 0
     assert second["particles_per_slice"] == first["particles_per_slice"]
+
+
+def test_a_cached_column_that_had_to_be_corrected_is_replaced_by_the_better_one(tmp_path):
+    # A cache entry that is off (14 particles per slice at dp = 20 mm: the gauge 38% too deep
+    # at h0/D = 0.5) is the start; the controller corrects it within the run and the entry must
+    # then hold the corrected column, so the next run of this inflow does not repeat the work.
+    # An entry that does not fit the lattice at all is ignored, not a crash.
+    base = tiny_bend()
+    scene = PipeBend(upstream_length=0.3, downstream_length=0.2, gauge_distance=0.1, h0_over_D=0.5, froude=3.0,
+                     gauge_tolerance=0.2)
+    time = TimeConfig(t_end=0.6, output_interval=0.01, stop_when_steady=False)
+    config = RunConfig(scene=scene, fluid=base.fluid, numerics=base.numerics, time=time)
+    cache = GaugeCache(tmp_path / "cache")
+    key = inflow_key(config)
+    cache.store(key, {"particles_per_slice": 10_000})
+    run_one(config, tmp_path / "ignored.nc", gauge_cache=cache.folder)
+    ignored = json.loads(read_run_file(tmp_path / "ignored.nc").attrs["gauge_matching"])
+    assert ignored["started_from"] == "uniform velocity V0"
+    cache.store(key, {"particles_per_slice": 14})
+    run_one(config, tmp_path / "a.nc", gauge_cache=cache.folder)
+    record = json.loads(read_run_file(tmp_path / "a.nc").attrs["gauge_matching"])
+    assert record["started_from"].startswith("cache ") and record["corrections"] >= 1 and record["matched"]
+    assert record["history"][0]["particles_per_slice"] == 14 and record["particles_per_slice"] < 14
+    assert cache.lookup(key)["particles_per_slice"] == record["particles_per_slice"]

@@ -28,9 +28,12 @@ if the mean misses h0 by more than the tolerance, moves the column energy by
 dE = (h0 - mean) dE/dh, with dE/dh = 1 - F^2 (specific energy at fixed Q,
 F^2 = Q^2 b / (g A^3)) and the error capped at MAX_STEP h0. The analytic slope, not a secant
 through two measurements: the measured depths are noisy, and a secant through noise can send
-the column far off. It stops when matched, when the nearest column is the one in use (the
-lattice cannot do better), or after ``max_corrections`` changes; it does not start when the
-wait alone would take more than half the run (near-critical inflow, where V - c -> 0).
+the column far off. The new column is the one nearest that energy on the side the measurement
+asks for, so each correction moves by at least one column even where the step is finer than the
+lattice's. It stops when matched, when no column lies further that way, when h0 lies between
+two columns it has measured (keeping the closer), or after ``max_corrections`` changes. It does
+not start when the wait alone would take more than half the run (near-critical inflow, where
+V - c -> 0).
 """
 
 from __future__ import annotations
@@ -143,11 +146,21 @@ def supercritical_counts(diameter: float, dp: float, offset: float, discharge: f
     return out
 
 
-def nearest_column(diameter: float, dp: float, offset: float, discharge: float, gravity: float,
-                   energy: float) -> Column:
-    """The supercritical column whose specific energy is closest to ``energy``."""
+def next_column(diameter: float, dp: float, offset: float, discharge: float, gravity: float,
+                particles: int, target_energy: float, lower_energy: bool) -> Column | None:
+    """The supercritical column nearest in energy to ``target_energy`` among those on one side of
+    the column of ``particles`` per slice: more particles (lower energy) or fewer (higher).
+
+    Restricting the choice to that side makes every correction move the column the way the
+    measurement asks, by at least one column even where the step is finer than the lattice.
+    None where no column lies on that side.
+    """
     counts = supercritical_counts(diameter, dp, offset, discharge, gravity)
-    best = min(counts, key=lambda n: abs(column_with(diameter, dp, offset, n).energy(discharge, dp, gravity) - energy))
+    side = [n for n in counts if (n > particles if lower_energy else n < particles)]
+    if not side:
+        return None
+    best = min(side, key=lambda n: abs(column_with(diameter, dp, offset, n).energy(discharge, dp, gravity)
+                                       - target_energy))
     return column_with(diameter, dp, offset, best)
 
 
@@ -233,10 +246,17 @@ class GaugeDepthController:
         slope = energy_slope(mean, self.diameter, self.discharge, self.gravity)
         error = min(max(self.h0 - mean, -MAX_STEP * self.h0), MAX_STEP * self.h0)
         target = energy + error * slope
-        column = nearest_column(self.diameter, self.dp, self.offset, self.discharge, self.gravity, target)
-        if column.particles == self.column.particles:
-            return self._finish(abs(mean - self.h0) <= self.tolerance * self.h0,
-                                "the nearest column on the lattice is the one in use")
+        column = next_column(self.diameter, self.dp, self.offset, self.discharge, self.gravity,
+                             self.column.particles, target, lower_energy=target < energy)
+        if column is None:
+            return self._finish(False, "no column on the lattice lies further towards the target energy")
+        if any(entry["particles_per_slice"] == column.particles for entry in self.history):
+            # h0 lies between two columns already measured: keep the closer one and stop
+            best = min(self.history, key=lambda entry: abs(entry["gauge_depth_m"] - self.h0))
+            if best["particles_per_slice"] != self.column.particles:
+                self._apply(column_with(self.diameter, self.dp, self.offset, best["particles_per_slice"]), sim)
+                self.last_change = sim.time
+            return self._finish(False, "h0 lies between two measured columns of the lattice; the closer is kept")
         self._apply(column, sim)
         self.corrections += 1
         self.last_change = sim.time
