@@ -1,10 +1,13 @@
 """Sweeps on a real dask LocalCluster (2 worker processes, 1 thread each) and killed clients.
 
-The run function is the cheap fake of tests/test_study_fakes.py (a short sleep, then a valid
-run file), so these tests check the machinery only: a study completes on the cluster; a
-worker killed in the middle of a run does not lose that run; a sweep whose client is killed
-(SIGINT, or SIGKILL with nothing left to clean up) leaves no half-written file that counts as
-done, and the rerun computes exactly the runs that are not complete.
+Most tests use the cheap fake run of tests/test_study_fakes.py (a short sleep, then a valid
+run file, with a ledger of which process ran what), so that they can check the machinery
+exactly: a study completes on the cluster; a worker killed in the middle of a run does not lose
+that run, which is started again on a live worker; a sweep whose client is killed (SIGINT, or
+SIGKILL with nothing left to clean up) leaves no half-written file that counts as done, and the
+rerun computes exactly the runs that are not complete. The last two run the real solver on the
+workers (tiny coarse pipe bends, about 10 s each): a four-run study, and a worker killed in the
+middle of a real run.
 """
 
 from __future__ import annotations
@@ -238,3 +241,38 @@ def test_four_real_sph_runs_complete_on_a_local_cluster(tmp_path):
         assert float(ds["time"][-1]) == pytest.approx(0.25, abs=0.011)
     with xr.open_dataset(tmp_path / "results" / "real" / "study.nc") as agg:
         assert agg.sizes["run"] == 4
+
+
+def test_a_worker_killed_in_a_real_sph_run_does_not_lose_the_run(tmp_path):
+    # As the fake-run test above, with the real solver: one worker process is killed while the
+    # scheduler has a run on it, and the sweep still completes every run with a valid file.
+    (tmp_path / "scenes").mkdir()
+    (tmp_path / "scenes" / "tiny.toml").write_text(TINY)
+    (tmp_path / "real.toml").write_text(REAL.replace("numerics.alpha = [0.0, 0.1]\n", ""))
+    study = load_study(tmp_path / "real.toml")
+    executor = DaskExecutor(workers=2, threads_per_worker=1, dashboard_address=None)
+    killed: list[str] = []
+
+    def kill_a_busy_worker():
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            busy = [addr for addr, keys in executor.client.processing().items() if keys]
+            if busy:
+                time.sleep(2.0)  # well inside the run (about 10 s), past its start-up
+                pid = executor.client.run(os.getpid, workers=[busy[0]])[busy[0]]
+                os.kill(pid, signal.SIGKILL)
+                killed.append(busy[0])
+                return
+            time.sleep(0.1)
+
+    killer = threading.Thread(target=kill_a_busy_worker)
+    try:
+        killer.start()
+        result = sweep(study, tmp_path / "results", executor=executor, progress=quiet())
+        killer.join()
+    finally:
+        executor.close()
+    assert killed, "no run started within 120 s"
+    assert result.exit_code == 0, [o.message for o in result.failed]
+    for spec in study.runs:
+        assert run_file_status(tmp_path / "results" / "real" / "runs" / f"{spec.run_id}.nc")[0] == "complete"
