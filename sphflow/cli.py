@@ -73,6 +73,9 @@ def _run(args) -> int:
         print(f"reason           {ds.attrs['failure_reason']}")
     print(f"beta             {fmt(float(ds['beta']), ' deg')}")
     print(f"xi               {fmt(float(ds['xi']))}")
+    xi_warning = json.loads(ds.attrs.get("classification_evidence", "{}")).get("xi_warning")
+    if xi_warning:
+        print(f"                 warning: {xi_warning}")
     print(f"cv_rmse          {fmt(float(ds['cv_rmse']))}")
     print(f"steady from      {fmt(float(ds['steady_from']), ' s')} (simulated {ds.attrs['simulated_time_s']:.3g} s)")
     print(f"gauge depth      {fmt(float(ds['gauge_depth_mean']), ' m')} (h0 = {ds.attrs['h0']:.4g} m)")

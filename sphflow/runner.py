@@ -21,7 +21,7 @@ import numpy as np
 from .api import build_simulation
 from .config import RunConfig, run_id, to_dict, validate
 from .diagnostics.classify import FLOW_CLASSES, UNSTABLE, classify
-from .diagnostics.loss import bend_loss, profile_cv_rmse, read_reference_profile
+from .diagnostics.loss import bend_loss, bend_loss_warning, profile_cv_rmse, read_reference_profile
 from .diagnostics.steady import SteadyDetector
 from .io.gauge_cache import GaugeCache, inflow_key
 from .io.runfile import build_run_dataset, write_run_file
@@ -249,6 +249,8 @@ def _results_dataset(config, setup, sim, recorder, failure, reference, reference
         xi = bend_loss(float(heads[recorder.gauge]), float(heads[downstream[-1]]), info["mean_velocity"],
                        config.fluid.gravity)
         evidence["xi_sections"] = [int(recorder.gauge), int(downstream[-1])]
+        if bend_loss_warning(xi):
+            evidence["xi_warning"] = bend_loss_warning(xi)
     cv = math.nan
     if reference is not None and flow_class != UNSTABLE:
         axis, positions, z_ref = reference

@@ -26,6 +26,19 @@ def bend_loss(head_up: float, head_down: float, mean_velocity: float, gravity: f
     return (head_up - head_down) / (mean_velocity**2 / (2.0 * gravity))
 
 
+def bend_loss_warning(xi: float) -> str:
+    """Why a loss coefficient is not to be believed, or "" when nothing is wrong with it.
+
+    A bend only dissipates head: xi < 0 means the flow gained energy between the two sections,
+    which only a numerical error can do (at the calibration case and dp = 15 mm it appeared at
+    Courant 0.7, a setting that still ran stable and helical).
+    """
+    if xi < 0:
+        return (f"xi = {xi:.3g} < 0: the flow gained head through the bend, which no bend does; the energy "
+                f"balance of these numerics is suspect")
+    return ""
+
+
 def read_reference_profile(path) -> tuple[str, np.ndarray, np.ndarray]:
     """(axis, positions, z) from a reference CSV; axis is 'theta_deg' or 's_m'."""
     path = Path(path)
