@@ -86,6 +86,16 @@ def test_measurement_reference_is_named_and_used(tmp_path):
     plt.close(fig)
 
 
+def test_a_negative_loss_coefficient_is_called_a_numerical_error_in_the_table(tmp_path):
+    case = "calibration"
+    rows = [_row("n0", parameters(dp=0.0045), 1, 22.5, 0.12, case), _row("n1", parameters(dp=0.006), 1, 25.0, -0.3, case)]
+    study = load_study(write_study(tmp_path / "neg", "neg", rows, ["numerics.dp"], parameters()))
+    table = sensitivity_table(study, "numerics.dp", study_accuracy(study))
+    flagged = [note for note in table.notes if "gained head" in note]
+    assert len(flagged) == 1 and "n1" in flagged[0] and "n0" not in flagged[0]
+    assert "gained head" in to_markdown(table)
+
+
 def test_onset_boundary_is_the_midpoint_where_both_classes_exist():
     b = onset_boundary([0.4, 0.4, 0.4, 0.6, 0.6, 0.7], [2.0, 2.5, 3.5, 1.8, 2.4, 2.0],
                        ["no_turning", "no_turning", "helical", "no_turning", "helical", "helical"])

@@ -115,6 +115,10 @@ def sensitivity_table(study: Study, axis: str, acc: Accuracy) -> Table:
         notes.append("β – : the outer-wall wave never reached the crown in that run (no β stored in the run file).")
     if any(not np.isfinite(r["xi"]) for r in rows):
         notes.append("ξ – : no bend loss coefficient stored (no steady window, or the run was unstable).")
+    gained = [r["run_id"] for r in rows if r["xi"] < 0]
+    if gained:
+        notes.append(f"ξ < 0 (run {', '.join(gained)}): the flow gained head through the bend, which no bend does; "
+                     f"that run's energy balance is a numerical error, whatever its flow class.")
     return Table(name=f"{slug(study.name)}_cv_rmse_vs_{spec['stem']}", caption=caption, columns=columns,
                  rows=rows, notes=notes)
 
