@@ -10,8 +10,9 @@ runs are skipped (see sphflow.study.resume).
     python pipelines/slurm_example.py studies/sensitivity_dp.toml \\
         --jobs 4 --cores 32 --memory 64GB --walltime 12:00:00 --queue compute --account myproject
 
-dask-jobqueue is not a dependency of sphflow; install it where this script runs
-(``pip install dask-jobqueue``). Equivalent without this script: start a scheduler and
+dask-jobqueue is not a core dependency of sphflow; install it where this script runs
+(``pip install -e '.[slurm]'`` or ``pip install dask-jobqueue``). tests/test_slurm_example.py
+runs this script end to end with stand-ins for sbatch and scancel. Equivalent without this script: start a scheduler and
 workers by hand (``dask worker ADDRESS --nthreads 32 --resources run=1``) and run
 ``sphflow sweep STUDY.toml --scheduler ADDRESS``.
 """
