@@ -70,8 +70,11 @@ DEFAULT_SETTLE_S = 0.2
 ALTERNATIONS = 2
 
 
-def check_arguments(dp: float, steps: int, settle: float, scaling: float = 0.0, compare: bool = False) -> None:
+def check_arguments(dp: float, steps: int, settle: float, scaling: float = 0.0, compare: bool = False,
+                    alternations: int = ALTERNATIONS) -> None:
     """Every bad argument is an error before anything is built."""
+    if isinstance(alternations, bool) or not isinstance(alternations, int) or alternations < 1:
+        raise ValueError(f"--alternations = {alternations!r} is out of range: allowed an integer >= 1")
     if not (dp > 0):
         raise ValueError(f"--dp = {dp!r} is out of range: allowed > 0 m")
     if steps < 1:
@@ -224,10 +227,10 @@ def format_scaling(fig: dict) -> str:
 
 def main(dp: float, steps: int, json_path: str | None, threads: int | None,
          pair_loop: str = "symmetric", compare: bool = False, scaling: float = 0.0,
-         settle: float = DEFAULT_SETTLE_S) -> dict | list[dict]:
+         settle: float = DEFAULT_SETTLE_S, alternations: int = ALTERNATIONS) -> dict | list[dict]:
     """Print the figures; with ``compare``, of both pair loops; with ``scaling`` K, of the scene
     and its K-times-widened copy. Comparisons alternate timed blocks of settled scenes."""
-    check_arguments(dp, steps, settle, scaling, compare)
+    check_arguments(dp, steps, settle, scaling, compare, alternations)
     if threads:
         numba.set_num_threads(threads)
     if compare:
@@ -239,13 +242,13 @@ def main(dp: float, steps: int, json_path: str | None, threads: int | None,
         print(format_figures(fig))
         _write_json(json_path, fig)
         return fig
-    blocks = alternate(sims, steps)
+    blocks = alternate(sims, steps, alternations)
     chronological = [fig for turn in zip(*blocks) for fig in turn]
     for fig in chronological:
         print(format_figures(fig))
     if compare:
         speed = {b[0]["pair_loop"]: np.median([f["particle_steps_per_s"] for f in b]) for b in blocks}
-        print(f"symmetric / gather speed  {speed['symmetric'] / speed['gather']:.2f}x (median of {ALTERNATIONS} blocks each)")
+        print(f"symmetric / gather speed  {speed['symmetric'] / speed['gather']:.2f}x (median of {alternations} blocks each)")
         result = chronological
     else:
         summary = scaling_figures(*blocks)

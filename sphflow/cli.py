@@ -102,7 +102,7 @@ def _bench(args) -> int:
 
     bench.main(dp=args.dp, steps=args.steps, json_path=args.json, threads=args.threads,
                pair_loop=args.pair_loop, compare=args.compare, scaling=args.scaling,
-               settle=args.settle)
+               settle=args.settle, alternations=args.alternations)
     return 0
 
 
@@ -148,6 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--scaling", type=float, default=0.0, metavar="K",
                        help="also run the scene K times as wide (about K times the particles, same dp), "
                             "alternated twice, and print the cost ratio against the linear target")
+    bench.add_argument("--alternations", type=int, default=2, metavar="N",
+                       help="timed blocks per case with --compare or --scaling, taken in turns (default 2)")
     bench.set_defaults(func=_bench)
     for module in ("sphflow.study.cli", "sphflow.report.cli"):
         try:

@@ -58,3 +58,5 @@ def test_bench_scaling_reports_ratios_of_a_wider_scene(tmp_path, capsys):
 def test_bench_rejects_bad_scaling_before_compute(capsys):
     assert main(["bench", "--scaling", "0.5"]) == 2
     assert "--scaling = 0.5 is out of range" in capsys.readouterr().err
+    assert main(["bench", "--scaling", "2", "--alternations", "0"]) == 2
+    assert "--alternations = 0 is out of range" in capsys.readouterr().err
