@@ -23,7 +23,7 @@ pytest.importorskip("dask_jobqueue")
 
 from sphflow.io.runfile import run_file_status  # noqa: E402
 from sphflow.study import load_study  # noqa: E402
-from test_study_dask import TINY  # noqa: E402
+from test_study_dask import REAL, TINY  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -44,14 +44,7 @@ exit 0
 """
 SQUEUE = "#!/bin/bash\nexit 0\n"
 
-STUDY = """
-[study]
-name = "slurm"
-scene = "scenes/tiny.toml"
-
-[grid]
-scene.froude = [2.5, 3.0]
-"""
+STUDY = REAL.replace('name = "real"', 'name = "slurm"').replace("numerics.alpha = [0.0, 0.1]\n", "")
 
 
 def test_the_slurm_example_runs_a_study_through_dask_jobqueue(tmp_path):
