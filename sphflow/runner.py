@@ -70,8 +70,7 @@ class Recorder:
         # While the gauge-depth match may still change the inflow, and until its last change
         # has been carried past the farthest watched section, no window counts as steady.
         self.controller = info.get("gauge_controller")
-        farthest = float(np.max(self.s[self.watched])) if len(self.watched) else 0.0
-        self.carry_time = (farthest - info["centreline"].s_inflow) / info["mean_velocity"]
+        self.carry_time = info["carry_time"]
 
     def sample(self, sim) -> None:
         state, info = sim.state, self.setup.info

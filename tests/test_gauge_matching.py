@@ -102,13 +102,14 @@ class Plant:
         return {"depth": np.array([supercritical_depth(self.energy - self.LOSS)])}
 
 
-def make_controller(plant, dp, distance=0.3, slow_speed=1.16, max_corrections=3, t_end=math.inf, tolerance=0.02):
+def make_controller(plant, dp, distance=0.3, slow_speed=1.16, max_corrections=3, t_end=math.inf, tolerance=0.02,
+                    settle_time=0.0):
     first = uniform_velocity_column(D, dp, 2 * dp, H0, Q, G)
     plant.energy = first.energy(Q, dp, G)
     return GaugeDepthController(
         plant, plant, first, diameter=D, dp=dp, offset=2 * dp, h0=H0, discharge=Q, gravity=G,
         density_args=(1000.0, 1000.0 * 900 / 7, 7.0, G), distance=distance, slow_speed=slow_speed,
-        tolerance=tolerance, max_corrections=max_corrections, t_end=t_end)
+        tolerance=tolerance, max_corrections=max_corrections, t_end=t_end, settle_time=settle_time)
 
 
 def drive(controller, plant, t_end, dt=1e-3):
@@ -189,3 +190,16 @@ def test_near_critical_inflow_is_not_matched_and_says_why():
     plant = Plant(dp)
     controller = make_controller(plant, dp, distance=0.25, slow_speed=0.2, t_end=1.2)
     assert controller.done and not controller.matched and "not attempted" in controller.record()["outcome"]
+
+
+def test_no_correction_is_started_that_could_not_settle_before_t_end():
+    # The first measurement ends at delay + averaging (0.41 s here); a run of t_end = 1.0 s that
+    # needs 0.8 s after a change (carried through the bend, then two steady windows) has no
+    # time for one, so the controller keeps the column and says why.
+    dp = 0.01
+    plant = Plant(dp)
+    plant.LOSS = 0.14  # the first column is 23% too deep: a correction would be wanted
+    controller = make_controller(plant, dp, t_end=1.0, settle_time=0.8)
+    drive(controller, plant, 1.0)
+    assert controller.done and not controller.matched and controller.corrections == 0
+    assert controller.outcome.startswith("no time left") and plant.changes == []  # the first column stays

@@ -23,7 +23,10 @@ from sphflow.scenes import StraightPipe
 @pytest.fixture(scope="module")
 def uniform_run():
     scene = StraightPipe(length=0.5, gauge_distance=0.2)
-    config = RunConfig(scene=scene, numerics=NumericsConfig(dp=0.01, alpha=0.0), time=TimeConfig(t_end=0.9))
+    # A fixed-length run (this test steps it to t_end itself and checks the settled part), so the
+    # controller may correct until late in it.
+    config = RunConfig(scene=scene, numerics=NumericsConfig(dp=0.01, alpha=0.0),
+                       time=TimeConfig(t_end=0.9, stop_when_steady=False))
     sim, setup = build_simulation(config)
     probe = setup.info["probe"]
     gauge = [k for k, sec in enumerate(setup.info["sections"]) if sec.kind == "gauge"][0]

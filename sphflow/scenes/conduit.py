@@ -241,17 +241,22 @@ def build_conduit(config: RunConfig, centreline: Centreline, inflow: InflowSpec,
         "outflow": outflow_hook, "probe": probe, "sections": sections,
         "particles_per_buffer_slice": len(template), "wall_particles": len(walls),
     }
+    # How long a change of the inflow takes to be carried past the farthest section whose
+    # steadiness counts (the gauge and the bend sections): the runner holds steady-state
+    # detection that long after the gauge match's last change.
+    watched = [sec.s for sec in sections if sec.kind in ("gauge", "bend")]
+    info["carry_time"] = (max(watched) - centreline.s_inflow) / info["mean_velocity"]
     setup = SceneSetup(state, tuple(lo), tuple(hi), 3, info)
     setup.hooks = [outflow_hook, inflow_hook]
     if inflow.match_gauge:
-        controller = gauge_controller(config, centreline, inflow, inflow_hook, sections)
+        controller = gauge_controller(config, centreline, inflow, inflow_hook, sections, info["carry_time"])
         setup.hooks.append(controller)
         info["gauge_controller"] = controller
     return setup
 
 
 def gauge_controller(config: RunConfig, centreline: Centreline, inflow: InflowSpec, inflow_hook,
-                     sections: list[Section]) -> GaugeDepthController:
+                     sections: list[Section], carry_time: float) -> GaugeDepthController:
     f, num = config.fluid, config.numerics
     D, h0, Q = inflow.diameter, inflow.h0, inflow.discharge
     gauge = next(sec for sec in sections if sec.kind == "gauge")
@@ -262,4 +267,7 @@ def gauge_controller(config: RunConfig, centreline: Centreline, inflow: InflowSp
         inflow_hook, probe, inflow.column, diameter=D, dp=num.dp, offset=inflow.buffer_offset, h0=h0,
         discharge=Q, gravity=f.gravity, density_args=(f.rho0, f.tait_b, f.gamma, f.gravity),
         distance=gauge.s - centreline.s_inflow, slow_speed=velocity - wave,
-        tolerance=inflow.gauge_tolerance, max_corrections=inflow.gauge_corrections, t_end=config.time.t_end)
+        tolerance=inflow.gauge_tolerance, max_corrections=inflow.gauge_corrections, t_end=config.time.t_end,
+        # after a change: carried past the watched sections, then two steady windows; a run of
+        # fixed length (no stop when steady) may use all of it
+        settle_time=carry_time + 2.0 * config.time.steady_window if config.time.stop_when_steady else 0.0)

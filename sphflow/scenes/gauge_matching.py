@@ -31,7 +31,9 @@ through two measurements: the measured depths are noisy, and a secant through no
 the column far off. The new column is the one nearest that energy on the side the measurement
 asks for, so each correction moves by at least one column even where the step is finer than the
 lattice's. It stops when matched, when no column lies further that way, when h0 lies between
-two columns it has measured (keeping the closer), or after ``max_corrections`` changes. It does
+two columns it has measured (keeping the closer), when a change could no longer be measured or
+leave the run ``settle_time`` after it (carried through the bend, then the steady windows)
+before t_end, or after ``max_corrections`` changes. It does
 not start when the wait alone would take more than half the run (near-critical inflow, where
 V - c -> 0).
 """
@@ -186,7 +188,7 @@ class GaugeDepthController:
 
     def __init__(self, inflow, probe, column: Column, *, diameter: float, dp: float, offset: float, h0: float,
                  discharge: float, gravity: float, density_args: tuple, distance: float, slow_speed: float,
-                 tolerance: float, max_corrections: int, t_end: float = math.inf):
+                 tolerance: float, max_corrections: int, t_end: float = math.inf, settle_time: float = 0.0):
         self.inflow, self.probe, self.column = inflow, probe, column
         self.diameter, self.dp, self.offset = diameter, dp, offset
         self.h0, self.discharge, self.gravity = h0, discharge, gravity
@@ -194,6 +196,7 @@ class GaugeDepthController:
         self.delay = DELAY_SAFETY * distance / slow_speed
         self.tolerance = tolerance
         self.max_corrections = max_corrections
+        self.t_end, self.settle_time = t_end, settle_time
         self.corrections = 0
         self.last_change = 0.0
         self.measure_from = self.delay
@@ -246,6 +249,11 @@ class GaugeDepthController:
         slope = energy_slope(mean, self.diameter, self.discharge, self.gravity)
         error = min(max(self.h0 - mean, -MAX_STEP * self.h0), MAX_STEP * self.h0)
         target = energy + error * slope
+        if sim.time + max(self.delay + AVERAGING_S, self.settle_time) > self.t_end:
+            # a change now could not be measured, or not leave the run its steady windows
+            return self._finish(False, f"no time left for a correction at t = {sim.time:.3g} s: the run needs "
+                                       f"{max(self.delay + AVERAGING_S, self.settle_time):.3g} s after a change, "
+                                       f"and t_end = {self.t_end:.3g} s")
         column = next_column(self.diameter, self.dp, self.offset, self.discharge, self.gravity,
                              self.column.particles, target, lower_energy=target < energy)
         if column is None:
