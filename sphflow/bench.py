@@ -87,8 +87,10 @@ def check_arguments(dp: float, steps: int, settle: float, scaling: float = 0.0, 
         raise ValueError("--scaling and --compare are out of range together: allowed one of them")
 
 
-def settled_simulation(dp: float, settle: float, pair_loop: str = "symmetric", width_factor: float = 1.0):
-    """The bench scene built and run to ``settle`` s (at least WARMUP_STEPS, which absorb compilation)."""
+def settled_simulation(dp: float, settle: float, pair_loop: str = "symmetric",
+                       width_factor: float = 1.0) -> tuple[Simulation, dict]:
+    """The bench scene built and run to ``settle`` s (at least WARMUP_STEPS, which absorb
+    compilation), and what the figures say about the scene."""
     config = validate(RunConfig(
         scene=widened_scene(width_factor),
         fluid=FluidConfig(),
@@ -100,13 +102,14 @@ def settled_simulation(dp: float, settle: float, pair_loop: str = "symmetric", w
                      pair_loop=pair_loop)
     while sim.steps < WARMUP_STEPS or sim.time < settle:
         sim.step()
-    sim.bench_info = {"scene": config.scene.name, "dp_m": dp, "width_factor": float(width_factor),
-                      "fluid_particles": int(setup.info["fluid_particles"]), "settled_s": sim.time}
-    return sim
+    scene_info = {"scene": config.scene.name, "dp_m": dp, "width_factor": float(width_factor),
+                  "fluid_particles": int(setup.info["fluid_particles"]), "settled_s": sim.time}
+    return sim, scene_info
 
 
-def time_steps(sim, steps: int) -> dict:
+def time_steps(settled: tuple[Simulation, dict], steps: int) -> dict:
     """Time ``steps`` steps of a settled simulation and return the figures."""
+    sim, scene_info = settled
     pairs_before, steps_before, timed_from = sim.pair_interactions, sim.steps, sim.time
     particle_steps = 0
     t0 = time.perf_counter()
@@ -117,7 +120,7 @@ def time_steps(sim, steps: int) -> dict:
     pairs = sim.pair_interactions - pairs_before
     n = sim.state.n_total
     return {
-        **sim.bench_info,
+        **scene_info,
         "pair_loop": sim.pair_loop,
         "particles": n,
         "steps": sim.steps - steps_before,
@@ -139,28 +142,12 @@ def time_steps(sim, steps: int) -> dict:
     }
 
 
-def run_benchmark(dp: float = DEFAULT_DP, steps: int = DEFAULT_STEPS, threads: int | None = None,
-                  pair_loop: str = "symmetric", width_factor: float = 1.0,
-                  settle: float = DEFAULT_SETTLE_S) -> dict:
-    """Build the scene, settle it, time ``steps`` steps and return the figures.
-
-    ``pair_loop`` is the Simulation's ("symmetric" or the reference "gather"); ``width_factor``
-    widens the scene (see :func:`widened_scene`).
-    """
-    check_arguments(dp, steps, settle)
-    if not (width_factor >= 1):
-        raise ValueError(f"--scaling = {width_factor!r} is out of range: allowed >= 1")
-    if threads:
-        numba.set_num_threads(threads)
-    return time_steps(settled_simulation(dp, settle, pair_loop, width_factor), steps)
-
-
 def alternate(sims: list, steps: int, alternations: int = ALTERNATIONS) -> list[list[dict]]:
     """Timed blocks of each settled simulation in turn; figures[k][a] is sim k's block a."""
     figures = [[] for _ in sims]
     for _ in range(alternations):
-        for k, sim in enumerate(sims):
-            figures[k].append(time_steps(sim, steps))
+        for k, settled in enumerate(sims):
+            figures[k].append(time_steps(settled, steps))
     return figures
 
 

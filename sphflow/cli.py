@@ -147,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
                             "0 times the starting lattice, which flatters the figures)")
     bench.add_argument("--scaling", type=float, default=0.0, metavar="K",
                        help="also run the scene K times as wide (about K times the particles, same dp), "
-                            "alternated twice, and print the cost ratio against the linear target")
+                            "alternated with it, and print the cost ratios against the linear target")
     bench.add_argument("--alternations", type=int, default=2, metavar="N",
                        help="timed blocks per case with --compare or --scaling, taken in turns (default 2)")
     bench.set_defaults(func=_bench)

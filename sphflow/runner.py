@@ -248,8 +248,9 @@ def _results_dataset(config, setup, sim, recorder, failure, reference, reference
         xi = bend_loss(float(heads[recorder.gauge]), float(heads[downstream[-1]]), info["mean_velocity"],
                        config.fluid.gravity)
         evidence["xi_sections"] = [int(recorder.gauge), int(downstream[-1])]
-        if bend_loss_warning(xi):
-            evidence["xi_warning"] = bend_loss_warning(xi)
+        xi_warning = bend_loss_warning(xi)
+        if xi_warning:
+            evidence["xi_warning"] = xi_warning
     cv = math.nan
     if reference is not None and flow_class != UNSTABLE:
         axis, positions, z_ref = reference

@@ -249,11 +249,10 @@ class GaugeDepthController:
         slope = energy_slope(mean, self.diameter, self.discharge, self.gravity)
         error = min(max(self.h0 - mean, -MAX_STEP * self.h0), MAX_STEP * self.h0)
         target = energy + error * slope
-        if sim.time + max(self.delay + AVERAGING_S, self.settle_time) > self.t_end:
-            # a change now could not be measured, or not leave the run its steady windows
+        needed = max(self.delay + AVERAGING_S, self.settle_time)  # to measure a change, to settle after it
+        if sim.time + needed > self.t_end:
             return self._finish(False, f"no time left for a correction at t = {sim.time:.3g} s: the run needs "
-                                       f"{max(self.delay + AVERAGING_S, self.settle_time):.3g} s after a change, "
-                                       f"and t_end = {self.t_end:.3g} s")
+                                       f"{needed:.3g} s after a change, and t_end = {self.t_end:.3g} s")
         column = next_column(self.diameter, self.dp, self.offset, self.discharge, self.gravity,
                              self.column.particles, target, lower_energy=target < energy)
         if column is None:
