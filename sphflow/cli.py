@@ -59,10 +59,12 @@ def _run(args) -> int:
     from .io.runfile import read_run_file
     from .runner import run_one
     from .scenefile import load_scene_file, parse_override
+    from .scenes.conduit import require_conduit_scene
 
     check_checkpoint_every(args.checkpoint_every)
     overrides = dict(parse_override(text) for text in args.set or [])
     config = load_scene_file(args.scene_file, overrides)  # every error before any compute
+    require_conduit_scene(config)
     rid = run_id(config)
     out = Path(args.out)
     path = out / f"{rid}.nc"

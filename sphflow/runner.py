@@ -33,6 +33,7 @@ from .io.checkpoint import checkpoint_path, read_checkpoint, remove_checkpoint, 
 from .io.gauge_cache import GaugeCache, inflow_key
 from .io.runfile import build_run_dataset, write_run_file
 from .io.runlog import RunLog, progress_line
+from .scenes.conduit import require_conduit_scene
 from .sph.simulation import NumericalFailure
 from .sph.state import FLUID
 
@@ -181,10 +182,8 @@ class RunState:
 
 
 def _start_run(config: RunConfig, run_path: Path, allow_unsafe, cache: GaugeCache) -> RunState:
+    require_conduit_scene(config)
     sim, setup = build_simulation(config, allow_unsafe=allow_unsafe)
-    if "probe" not in setup.info:
-        raise ValueError(f"scene {config.scene.name!r} has no section probes; run_one needs a conduit scene "
-                         f"(pipe_bend or straight_pipe)")
     run = RunState(sim, setup, Recorder(config, setup, initial_fluid=sim.state.count(FLUID)),
                    SnapshotWriter(config, run_path) if config.output.vtk_snapshots else None)
     run.gauge_cache_key, run.gauge_cached = _start_from_gauge_cache(config, run.controller, cache, sim)

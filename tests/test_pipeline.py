@@ -100,7 +100,7 @@ def test_ctrl_c_stops_the_whole_pipeline(tmp_path, monkeypatch, capsys):
     assert calls(ledger) == []
 
 
-@pytest.mark.parametrize("name", ["quick", "paper"])
+@pytest.mark.parametrize("name", ["quick", "workstation", "paper"])
 def test_shipped_pipelines_plan_without_error(name, capsys):
     assert main(["pipeline", name, "--dry-run", "--executor", "serial"]) == 0
     assert "would then build the report" in capsys.readouterr().out

@@ -155,6 +155,22 @@ def test_onset_needs_a_pipe_bend_scene(tmp_path):
         load_study(path)
 
 
+def test_a_study_refuses_a_scene_it_cannot_classify_before_any_run(tmp_path):
+    path = write_study(tmp_path, """
+        [study]
+        scene = "scenes/channel.toml"
+        [grid]
+        scene.buffer_offset_dp = [1.0, 2.0]
+    """)
+    (tmp_path / "scenes" / "channel.toml").write_text('[scene]\nname = "channel_2d"\n[numerics]\ndp = 0.005\n')
+    with pytest.raises(StudyError) as err:
+        load_study(path)
+    message = str(err.value)
+    for part in (str(path), "case 'grid/buffer_offset_dp=1'", "scene.name = 'channel_2d'", "pipe_bend or straight_pipe",
+                 "sphflow check inflow_2d"):
+        assert part in message
+
+
 def test_a_too_low_sound_speed_needs_an_explicit_opt_in(tmp_path):
     case = HEAD + "[[case]]\nname = 'slow_sound'\nfluid.sound_speed = 15.0\n"
     with pytest.raises(StudyError, match=r"case 'slow_sound': fluid.sound_speed = 15.0 m/s is too low"):
@@ -196,3 +212,14 @@ def test_shipped_study_files_load(tmp_path, name):
     study = load_study(tmp_path / name)
     assert study.runs or study.onset
     assert study.description.strip() and study.title
+
+
+
+def test_sphflow_run_refuses_a_verification_scene_before_any_compute(tmp_path, capsys):
+    from sphflow.cli import main
+
+    out = tmp_path / "out"
+    assert main(["run", str(REPO / "studies" / "scenes" / "inflow_2d.toml"), "--out", str(out)]) != 0
+    message = capsys.readouterr().err
+    assert "scene.name = 'channel_2d' is not allowed here" in message and "sphflow check inflow_2d" in message
+    assert not out.exists()

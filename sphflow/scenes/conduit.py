@@ -76,6 +76,16 @@ class ConduitInflow:
     """Start with the upstream reach filled with the uniform-flow state (the seed starts empty)."""
 
 
+def require_conduit_scene(config: RunConfig) -> None:
+    """A run of the run pipeline (``sphflow run``, a study) needs a conduit scene: its run file is
+    made of the scene's sections (profiles, classes, beta, xi). Checked before any compute."""
+    if not isinstance(config.scene, ConduitInflow):
+        raise ConfigError(
+            f"scene.name = {config.scene.name!r} is not allowed here: allowed pipe_bend or straight_pipe (a run "
+            f"is classified from its conduit sections); the verification scenes run with `sphflow check` "
+            f"(the 2D inflow test: `sphflow check inflow_2d`)")
+
+
 @dataclass(frozen=True)
 class InflowSpec:
     """The inflow a conduit scene asks for, resolved to numbers."""

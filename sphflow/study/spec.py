@@ -172,6 +172,7 @@ def load_study(path: str | Path) -> Study:
     if not runs and onset is None:
         raise StudyError(f"{path}: the study has no runs: add a [grid], a [[case]] or an [onset] table")
     _reject_duplicates(path, runs)
+    _reject_non_conduit_scenes(path, runs)
     return Study(name=name, path=path, title=head.get("title", name), description=head.get("description", ""),
                  base=base, runs=tuple(runs), axes=tuple(axes), onset=onset, allow_unsafe=unsafe,
                  retries=head.get("retries", 2))
@@ -496,6 +497,16 @@ def _reject_duplicates(path: Path, runs: list[RunSpec]) -> None:
             raise StudyError(f"{path}: duplicate runs: cases {first.label!r} and {spec.label!r} resolve to the same "
                              f"parameters (run_id {spec.run_id}); remove one of them")
         by_label[spec.label] = by_id[spec.run_id] = spec
+
+
+def _reject_non_conduit_scenes(path: Path, runs: list[RunSpec]) -> None:
+    from ..scenes.conduit import require_conduit_scene
+
+    for run in runs:
+        try:
+            require_conduit_scene(run.config)
+        except ConfigError as err:
+            raise StudyError(f"{path}: case {run.label!r}: {err}") from None
 
 
 _ONSET_SCENE_FIELDS = ("h0_over_D", "froude", "diameter", "bend_radius", "deflection_deg")
