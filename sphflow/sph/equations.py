@@ -36,6 +36,30 @@ from .state import FLUID, GONE
 ETA2_COEF = 0.01
 
 
+# The two helpers below are written as selects, not branches: in a disordered flow the sign of
+# v_ij . r_ij and which of two rates is larger change unpredictably from pair to pair, and a
+# mispredicted branch in the pair loop costs more than evaluating both sides. Symmetric pair
+# loop, 2 threads, ns per particle-step, old and new code alternating: 452-563 -> 367-461 on the
+# 4.5 mm pipe bend (from t = 0.14 s), 393-515 -> 353-375 on the benchmark scene after 0.5 s. On
+# the benchmark's early, still lattice-like flow the branches were predictable (-6%).
+
+
+@njit(cache=True, inline="always")
+def monaghan_viscosity(alpha, c_i, c_j, rho_i, rho_j, mu):
+    """Pi_ij of seed Eq. 3: -alpha c_ij mu_ij / rho_ij for approaching pairs (mu_ij < 0), else 0.
+
+    c_ij and rho_ij are the means of i and j; their factors 1/2 cancel.
+    """
+    mu_approaching = mu if mu < 0.0 else 0.0
+    return -alpha * (c_i + c_j) * mu_approaching / (rho_i + rho_j)
+
+
+@njit(cache=True, inline="always")
+def larger(a, b):
+    """max(a, b) for the viscous time-step rate, as a select."""
+    return a if a > b else b
+
+
 @njit(cache=True, inline="always")
 def _search_box(key, ncx, ncy, ncz, reach):
     """First and last cell index along x, y and z of the block around a particle's cell."""
@@ -105,10 +129,8 @@ def fluid_rates(
                         m_j = mass[j]
                         drho_i += m_j * v_dot_r * f
                         mu = h * v_dot_r / (r2 + eta2)
-                        visc_i = max(visc_i, abs(mu))
-                        pressure_viscous = p_i + p_over_rho2[j]
-                        if v_dot_r < 0.0:
-                            pressure_viscous -= alpha * (c_i + sound[j]) * mu / (rho_i + rho[j])
+                        visc_i = larger(visc_i, abs(mu))
+                        pressure_viscous = p_i + p_over_rho2[j] + monaghan_viscosity(alpha, c_i, sound[j], rho_i, rho[j], mu)
                         s = -m_j * pressure_viscous * f
                         ax_i += s * dx
                         ay_i += s * dy

@@ -35,7 +35,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .equations import ETA2_COEF
+from .equations import ETA2_COEF, larger, monaghan_viscosity
 from .kernels import grad_factor
 from .state import BUFFER, FLUID, WALL
 
@@ -141,9 +141,8 @@ def symmetric_rates(
                                 f = grad_factor(math.sqrt(r2), inv_h, sigma)
                                 v_dot_r = (vx_i - vx[j]) * dx + (vy_i - vy[j]) * dy + (vz_i - vz[j]) * dz
                                 mu = h * v_dot_r / (r2 + eta2)
-                                pressure_viscous = p_i + p_over_rho2[j]
-                                if v_dot_r < 0.0:
-                                    pressure_viscous -= alpha * (c_i + sound[j]) * mu / (rho_i + rho[j])
+                                pressure_viscous = p_i + p_over_rho2[j] + monaghan_viscosity(
+                                    alpha, c_i, sound[j], rho_i, rho[j], mu)
                                 m_j = mass[j]
                                 s_j = m_i * pressure_viscous * f
                                 ax[j] += s_j * dx
@@ -156,8 +155,8 @@ def symmetric_rates(
                                 ay_i -= s_i * dy
                                 az_i -= s_i * dz
                                 abs_mu = abs(mu)
-                                visc_i = max(visc_i, abs_mu)
-                                visc_rate[j] = max(visc_rate[j], abs_mu)
+                                visc_i = larger(visc_i, abs_mu)
+                                visc_rate[j] = larger(visc_rate[j], abs_mu)
                 ax[i] += ax_i
                 ay[i] += ay_i
                 az[i] += az_i
