@@ -103,7 +103,10 @@ def test_ctrl_c_stops_the_whole_pipeline(tmp_path, monkeypatch, capsys):
 @pytest.mark.parametrize("name", ["quick", "workstation", "paper"])
 def test_shipped_pipelines_plan_without_error(name, capsys):
     assert main(["pipeline", name, "--dry-run", "--executor", "serial"]) == 0
-    assert "would then build the report" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "would then build the report" in text
+    # the workstation pipeline's onset search adds probes beyond the listed runs, and says so in its total
+    assert (f"pipeline {name}: plus the onset searches' probes" in text) == (name == "workstation")
 
 
 def test_dry_run_total_counts_a_run_shared_by_two_studies_once(tmp_path, monkeypatch, capsys):
