@@ -63,6 +63,19 @@ def test_finest_run_is_the_reference_without_measurement(tmp_path):
     assert list(one_at_a_time(study, "numerics.alpha")["numerics.alpha"]) == [0.0, 0.01, 0.1, 0.2]
 
 
+def test_an_alpha_study_at_one_spacing_is_measured_against_its_smallest_alpha(tmp_path):
+    case = "calibration"
+    rows = [_row(f"a{k}", parameters(alpha=alpha, dp=0.0045), 1, 22.0, 0.1, case, wobble=wobble)
+            for k, (alpha, wobble) in enumerate(((0.0, 0.0), (0.1, 0.03), (0.2, 0.06)))]
+    study = load_study(write_study(tmp_path / "alpha", "alpha", rows, ["numerics.alpha"], parameters()))
+    acc = study_accuracy(study)
+    assert acc.cv["a0"] == 0.0 and acc.cv["a2"] > acc.cv["a1"] > 0
+    assert "α = 0, run a0, the smallest α at the case's only spacing" in acc.caption()
+    single = [_row("s0", parameters(dp=0.0045), 1, 22.0, 0.1, case)]
+    acc = study_accuracy(load_study(write_study(tmp_path / "one", "one", single, ["numerics.dp"], parameters())))
+    assert np.isnan(acc.cv["s0"]) and "a single run" in acc.reason["s0"]
+
+
 def test_measurement_reference_is_named_and_used(tmp_path):
     csv = tmp_path / "measured_inner.csv"
     pd.DataFrame({"theta_deg": [10.0, 35.0], "z_m": [0.08, 0.08]}).to_csv(csv, index=False)

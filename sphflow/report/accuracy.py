@@ -15,8 +15,10 @@ The reference, per case (same h0/D and Fr0):
 * otherwise **the finest run** of the case (smallest ``numerics.dp``; among equals the
   smallest ``numerics.alpha``): runs with a NaN stored ``cv_rmse`` get CV(RMSE) of their
   steady ``mean_surface_elevation`` against the finest run's profile, interpolated by theta.
-  The finest run itself scores 0 by construction. A case with a single resolution has no
-  reference and stays missing.
+  The finest run itself scores 0 by construction. A case run at one spacing only (the alpha
+  study) is measured against its smallest alpha, and the caption says so: that is the
+  change the numerics make, not an error against the flow. A case with a single run has
+  no reference and stays missing.
 
 Unstable runs (flow class 3) get no CV(RMSE) and never serve as the reference: their
 profiles are not results. This reads stored profiles only; nothing is simulated or
@@ -136,19 +138,21 @@ def _fill_from_measurement(study: Study, group: pd.DataFrame, acc: Accuracy) -> 
 
 def _fill_from_finest(study: Study, case: str, group: pd.DataFrame, acc: Accuracy) -> None:
     ref_id = finest_run(group, study.datasets)
-    dps = group.loc[group["status"] == "complete", "numerics.dp"].dropna().unique() \
-        if "numerics.dp" in group else []
-    if ref_id is None or len(dps) < 2:
-        acc.reference[case] = "none (no measurement, and the case was run at a single Δp0)"
+    complete = group[group["status"] == "complete"]
+    if ref_id is None or len(complete) < 2:
+        acc.reference[case] = "none (no measurement, and the case has a single run)"
         acc.reference_kind[case] = "none"
         for rid in group.index:
             if not np.isfinite(acc.cv[rid]) and not acc.reason[rid]:
-                acc.reason[rid] = "no reference: no measurement and only one resolution of this case"
+                acc.reason[rid] = "no reference: no measurement and a single run of this case"
         return
     dp_mm = 1000 * float(group.at[ref_id, "numerics.dp"])
     alpha = group.at[ref_id, "numerics.alpha"] if "numerics.alpha" in group else math.nan
     alpha_txt = f", α = {float(alpha):g}" if np.isfinite(alpha) else ""
-    acc.reference[case] = f"the finest run (Δp0 = {dp_mm:g} mm{alpha_txt}, run {ref_id}); no measurement " \
+    one_spacing = complete["numerics.dp"].dropna().nunique() < 2
+    how = ", the smallest α at the case's only spacing, so CV(RMSE) measures the change the numerics make" \
+        if one_spacing else ""
+    acc.reference[case] = f"the finest run (Δp0 = {dp_mm:g} mm{alpha_txt}, run {ref_id}{how}); no measurement " \
                           f"in the run files"
     acc.reference_kind[case] = "finest run"
     ref = bend_profile(study.datasets[ref_id], "inner")
