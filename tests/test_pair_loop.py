@@ -88,7 +88,7 @@ def test_slab_plan_covers_all_layers_with_thick_slabs():
         edges = plan_slabs(cell_start, layer_cells, n_layers, reach, threads)
         assert edges[0] == 0 and edges[-1] == n_layers
         thickness = np.diff(edges)
-        assert np.all(thickness >= min(2 * reach, n_layers)), (n_layers, reach, edges)  # walls: +-reach
+        assert np.all(thickness >= min(reach, n_layers)), (n_layers, reach, edges)
 
 
 def test_cell_sort_keeps_every_particle_and_orders_by_kind_and_cell():

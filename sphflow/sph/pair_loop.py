@@ -11,24 +11,18 @@ pair):
 with F_ij = (dW/dr)/r and PV_ij = P_i/rho_i^2 + P_j/rho_j^2 + Pi_ij. Compared with the gather
 loop this halves the candidate checks and the kernel evaluations.
 
-Which pairs: with the cell index c = c0 + n0 (c1 + n1 c2) (see neighbours), a moving particle
-i (fluid or buffer) in cell (c0, c1, c2) takes the moving sources in its *forward half-shell*:
-the cells at +-reach whose (c2, c1, c0) is lexicographically after its own, and, in its own
-cell, the moving particles stored after it. It takes the wall sources in its whole block at
-+-reach (only where a wall is near: neighbours.cells_near_walls) and writes each wall's
-continuity rate, the only rate a wall takes. Walls are never destinations: wall-wall pairs do
-nothing (walls neither move nor see each other), so every pair within 2h is taken exactly once,
-from a moving particle, and the loop has one kind of destination. (With walls as destinations
-too, as before, the 4.5 mm pipe bend's walls, 40% of its particles and most of them far from
-the water, made a third of the loop's row visits for 2% of its pairs; inside full time steps
-the two forms cost the same within 2%, on the pipe bend and on the bench scene.)
+Which pairs: with the cell index c = c0 + n0 (c1 + n1 c2) (see neighbours), particle i in
+cell (c0, c1, c2) takes the sources in its *forward half-shell*: the cells at +-reach whose
+(c2, c1, c0) is lexicographically after its own, and, in its own cell, the moving particles
+stored after it. Moving particles take moving and wall sources; walls take moving sources
+only (wall-wall pairs do nothing: walls neither move nor see each other). Moving-wall pairs in
+the same cell are taken from the moving side. Every pair within 2h is then taken exactly once.
 
-Races: a destination in layer c2 writes moving sources in layers c2..c2+reach and walls in
-layers c2-reach..c2+reach. The layers are grouped into slabs at least ``2 reach`` thick; even
-slabs run in parallel first, then odd slabs, so no two threads ever write the same particle
-(two slabs of one colour are separated by a whole slab of the other, which neither reaches
-across). Slabs are cut so that each holds about the same work, which keeps the threads
-balanced.
+Races: a destination in layer c2 writes to sources in layers c2..c2+reach only. The layers are
+grouped into slabs at least ``reach`` thick; even slabs run in parallel first, then odd slabs,
+so no two threads ever write the same particle (two slabs of one colour are separated by a
+whole slab of the other). Slabs are cut so that each holds about the same work, which keeps
+the threads balanced.
 
 Kinds: buffer particles act on others but take no rates (their motion is prescribed), walls
 take only the continuity rate; both are enforced by :func:`finish_rates`.
@@ -45,8 +39,8 @@ from .equations import ETA2_COEF, larger, monaghan_viscosity
 from .kernels import grad_factor
 from .state import BUFFER, FLUID, WALL
 
-#: Work a wall adds to its slab, relative to a moving destination, when cutting slabs: walls are
-#: only sources, of the moving particles near them. An estimate: on the bench scene no value
+#: Work of a wall destination relative to a moving one when cutting slabs: walls only take
+#: moving sources and usually have few of them. An estimate: on the bench scene no value
 #: between 0.1 and 1.0 was measurably better, within that machine's run-to-run noise.
 WALL_WEIGHT = 0.25
 
@@ -54,9 +48,8 @@ WALL_WEIGHT = 0.25
 def plan_slabs(cell_start: np.ndarray, layer_cells: int, n_layers: int, reach: int, n_threads: int) -> np.ndarray:
     """Slab boundaries (layer indices, first 0, last n_layers) of about equal work.
 
-    Each slab is at least ``2 reach`` layers thick (see the module docstring: walls are written
-    up to reach layers on either side of a destination); aims at 4 slabs per thread per colour
-    so that the static split of each colour over the threads stays balanced.
+    Each slab is at least ``reach`` layers thick; aims at 4 slabs per thread per colour so that
+    the static split of each colour over the threads stays balanced.
     """
     bounds = np.arange(n_layers + 1) * layer_cells
     ncells = layer_cells * n_layers
@@ -64,14 +57,13 @@ def plan_slabs(cell_start: np.ndarray, layer_cells: int, n_layers: int, reach: i
     walls = np.diff(cell_start[ncells + bounds]).astype(np.float64)
     work = np.cumsum(moving + WALL_WEIGHT * walls)
     total = work[-1] if n_layers else 0.0
-    thickness = 2 * max(reach, 1)
-    n_slabs = max(1, min(n_layers // thickness, 8 * n_threads))
+    n_slabs = max(1, min(n_layers // max(reach, 1), 8 * n_threads))
     edges = [0]
     for layer in range(n_layers):
-        thick_enough = layer + 1 - edges[-1] >= thickness
+        thick_enough = layer + 1 - edges[-1] >= reach
         if thick_enough and work[layer] >= total * len(edges) / n_slabs and layer + 1 < n_layers:
             edges.append(layer + 1)
-    if n_layers - edges[-1] < thickness and len(edges) > 1:
+    if n_layers - edges[-1] < reach and len(edges) > 1:
         edges.pop()  # the last slab would be too thin: merge it into the one before
     edges.append(n_layers)
     return np.asarray(edges, dtype=np.int64)
@@ -101,89 +93,75 @@ def symmetric_rates(
         slab = 2 * k + colour
         first_layer, last_layer = slab_edges[slab], slab_edges[slab + 1]
         count = 0
-        for i in range(cell_start[first_layer * layer], cell_start[last_layer * layer]):
-            c = cell[i]
-            t = c // n0
-            c0, c1, c2 = c - t * n0, t % n1, t // n1
-            x_first, x_last = max(c0 - reach, 0), min(c0 + reach, n0 - 1)
-            x_i, y_i, z_i = x[i], y[i], z[i]
-            vx_i, vy_i, vz_i = vx[i], vy[i], vz[i]
-            rho_i, p_i, c_i, m_i = rho[i], p_over_rho2[i], sound[i], mass[i]
-            buffer_i = kind[i] == BUFFER
-            ax_i = 0.0
-            ay_i = 0.0
-            az_i = 0.0
-            drho_i = 0.0
-            visc_i = 0.0
-            # moving sources: the forward half-shell, each pair once
-            for zc in range(c2, min(c2 + reach, n2 - 1) + 1):
-                for yc in range(max(c1 - reach, 0), min(c1 + reach, n1 - 1) + 1):
-                    if zc == c2 and yc < c1:
-                        continue
-                    row = (zc * n1 + yc) * n0
-                    j_first = cell_start[row + x_first]
-                    if zc == c2 and yc == c1:
-                        j_first = i + 1
-                    for j in range(j_first, cell_start[row + x_last + 1]):
-                        dx = x_i - x[j]
-                        dy = y_i - y[j]
-                        dz = z_i - z[j]
-                        r2 = dx * dx + dy * dy + dz * dz
-                        if r2 >= support2 or r2 < tiny2:
-                            continue
-                        buffer_j = kind[j] == BUFFER
-                        if buffer_i and buffer_j:
-                            continue
-                        count += 2 - int(buffer_i) - int(buffer_j)
-                        f = grad_factor(math.sqrt(r2), inv_h, sigma)
-                        v_dot_r = (vx_i - vx[j]) * dx + (vy_i - vy[j]) * dy + (vz_i - vz[j]) * dz
-                        mu = h * v_dot_r / (r2 + eta2)
-                        pressure_viscous = p_i + p_over_rho2[j] + monaghan_viscosity(
-                            alpha, c_i, sound[j], rho_i, rho[j], mu)
-                        m_j = mass[j]
-                        s_j = m_i * pressure_viscous * f
-                        ax[j] += s_j * dx
-                        ay[j] += s_j * dy
-                        az[j] += s_j * dz
-                        drho[j] += m_i * v_dot_r * f
-                        drho_i += m_j * v_dot_r * f
-                        s_i = m_j * pressure_viscous * f
-                        ax_i -= s_i * dx
-                        ay_i -= s_i * dy
-                        az_i -= s_i * dz
-                        abs_mu = abs(mu)
-                        visc_i = larger(visc_i, abs_mu)
-                        visc_rate[j] = larger(visc_rate[j], abs_mu)
-            # wall sources: the whole block; a wall takes only its continuity rate
-            if near_walls[c]:
-                for zc in range(max(c2 - reach, 0), min(c2 + reach, n2 - 1) + 1):
-                    for yc in range(max(c1 - reach, 0), min(c1 + reach, n1 - 1) + 1):
-                        row = ncells + (zc * n1 + yc) * n0
-                        for j in range(cell_start[row + x_first], cell_start[row + x_last + 1]):
-                            dx = x_i - x[j]
-                            dy = y_i - y[j]
-                            dz = z_i - z[j]
-                            r2 = dx * dx + dy * dy + dz * dz
-                            if r2 >= support2 or r2 < tiny2:
+        for block in range(2):  # 0: moving destinations, 1: wall destinations
+            base = block * ncells
+            for i in range(cell_start[base + first_layer * layer], cell_start[base + last_layer * layer]):
+                c = cell[i] - base
+                t = c // n0
+                c0, c1, c2 = c - t * n0, t % n1, t // n1
+                x_first, x_last = max(c0 - reach, 0), min(c0 + reach, n0 - 1)
+                x_i, y_i, z_i = x[i], y[i], z[i]
+                vx_i, vy_i, vz_i = vx[i], vy[i], vz[i]
+                rho_i, p_i, c_i, m_i = rho[i], p_over_rho2[i], sound[i], mass[i]
+                buffer_i = kind[i] == BUFFER
+                ax_i = 0.0
+                ay_i = 0.0
+                az_i = 0.0
+                drho_i = 0.0
+                visc_i = 0.0
+                # sources: moving particles for every destination, walls for moving ones
+                # that have a wall near (see neighbours.cells_near_walls)
+                n_sources = 2 if block == 0 and near_walls[c] else 1
+                for source in range(n_sources):
+                    offset = source * ncells
+                    for zc in range(c2, min(c2 + reach, n2 - 1) + 1):
+                        for yc in range(max(c1 - reach, 0), min(c1 + reach, n1 - 1) + 1):
+                            if zc == c2 and yc < c1:
                                 continue
-                            count += 2 - int(buffer_i)
-                            f = grad_factor(math.sqrt(r2), inv_h, sigma)
-                            v_dot_r = (vx_i - vx[j]) * dx + (vy_i - vy[j]) * dy + (vz_i - vz[j]) * dz
-                            mu = h * v_dot_r / (r2 + eta2)
-                            pressure_viscous = p_i + p_over_rho2[j] + monaghan_viscosity(
-                                alpha, c_i, sound[j], rho_i, rho[j], mu)
-                            drho[j] += m_i * v_dot_r * f
-                            drho_i += mass[j] * v_dot_r * f
-                            s_i = mass[j] * pressure_viscous * f
-                            ax_i -= s_i * dx
-                            ay_i -= s_i * dy
-                            az_i -= s_i * dz
-                            visc_i = larger(visc_i, abs(mu))
-            ax[i] += ax_i
-            ay[i] += ay_i
-            az[i] += az_i
-            drho[i] += drho_i
-            visc_rate[i] = max(visc_rate[i], visc_i)
+                            row = offset + (zc * n1 + yc) * n0
+                            j_first = cell_start[row + x_first]
+                            if zc == c2 and yc == c1:  # own row: only what follows i
+                                if source == 0 and block == 0:
+                                    j_first = i + 1
+                                elif source == 1:  # walls of the own cell belong to the moving side
+                                    j_first = cell_start[row + c0]
+                                else:
+                                    j_first = cell_start[row + c0 + 1]
+                            for j in range(j_first, cell_start[row + x_last + 1]):
+                                dx = x_i - x[j]
+                                dy = y_i - y[j]
+                                dz = z_i - z[j]
+                                r2 = dx * dx + dy * dy + dz * dz
+                                if r2 >= support2 or r2 < tiny2:
+                                    continue
+                                buffer_j = kind[j] == BUFFER
+                                if buffer_i and buffer_j:
+                                    continue
+                                count += 2 - int(buffer_i) - int(buffer_j)
+                                f = grad_factor(math.sqrt(r2), inv_h, sigma)
+                                v_dot_r = (vx_i - vx[j]) * dx + (vy_i - vy[j]) * dy + (vz_i - vz[j]) * dz
+                                mu = h * v_dot_r / (r2 + eta2)
+                                pressure_viscous = p_i + p_over_rho2[j] + monaghan_viscosity(
+                                    alpha, c_i, sound[j], rho_i, rho[j], mu)
+                                m_j = mass[j]
+                                s_j = m_i * pressure_viscous * f
+                                ax[j] += s_j * dx
+                                ay[j] += s_j * dy
+                                az[j] += s_j * dz
+                                drho[j] += m_i * v_dot_r * f
+                                drho_i += m_j * v_dot_r * f
+                                s_i = m_j * pressure_viscous * f
+                                ax_i -= s_i * dx
+                                ay_i -= s_i * dy
+                                az_i -= s_i * dz
+                                abs_mu = abs(mu)
+                                visc_i = larger(visc_i, abs_mu)
+                                visc_rate[j] = larger(visc_rate[j], abs_mu)
+                ax[i] += ax_i
+                ay[i] += ay_i
+                az[i] += az_i
+                drho[i] += drho_i
+                visc_rate[i] = max(visc_rate[i], visc_i)
         n_pairs += count
     return n_pairs
 
