@@ -10,11 +10,12 @@ characteristic to the gauge), the issue's tolerances apply:
 - the discharge through the gauge is within 3% of Q;
 - no particle leaks through the wall, and none is lost from the domain or for bad density.
 The controller's own 2% target is not asserted: its reading has a standard deviation of 1-1.5%
-of h0 at this spacing, so whether the last reading falls inside 2% is round-off-sensitive (a
-change of the pair loop's summation order at 1e-16 moved it from 0.0915 to 0.0919 m, 2.15%,
-with no time left for a second correction). The settled flow is what the issue bounds.
-Measured (2 cores, 53a3a9a): the first column gave 0.0922 m, one correction 0.0919 m; the
-settled mean depth is 1.5% above h0 = 0.09 m and the discharge 0.5% above Q.
+of h0 at this spacing, so whether the last reading falls inside 2% is round-off-sensitive. The
+settled flow is what the issue bounds. Measured (2 cores, ba1ae51): the first column gave
+0.0922 m, one correction 0.0910 m (matched, h0 = 0.09 m); the settled mean depth is 1.9% above
+h0 and the discharge 1.0% above Q. With the pair loop's sums taken in another order (53a3a9a,
+reverted; the same sums to 1e-16) the last reading was 0.0919 m, 2.15%, too late for a second
+correction, and the settled flow +1.5% and +0.5%.
 """
 
 import numpy as np
