@@ -2,8 +2,8 @@
 
 The seed notes that with α = 0 the Shepard filter is needed for a stable run (sec. 4) and
 picks Courant 0.3, c0 ≈ 30 m/s and δz = 2Δp0 (secs 1, 3). This module lays every run of
-every study out over those five settings, read from the run's ``parameters`` JSON:
-``numerics.alpha``, ``numerics.shepard_every``, ``numerics.courant``,
+every study out over the spacing and those five settings, read from the run's ``parameters``
+JSON: ``numerics.dp``, ``numerics.alpha``, ``numerics.shepard_every``, ``numerics.courant``,
 ``fluid.sound_speed`` and ``scene.buffer_offset_dp``.
 
 Outcome per run: **stable** (complete, flow class 0-2), **unstable** (flow class 3: the run
@@ -29,6 +29,7 @@ from .figures import SavedFigure, new_figure, save_figure
 from .tables import Column, Table
 
 PARAMETERS = {
+    "numerics.dp": ("Δp0 [m]", r"$\Delta p_0$ [m]", " m"),
     "numerics.alpha": ("α", r"$\alpha$", ""),
     "numerics.shepard_every": ("Shepard every [steps]", r"Shepard every [steps]", " steps"),
     "numerics.courant": ("Courant", "Courant", ""),
