@@ -88,7 +88,8 @@ def run_pipeline(name_or_path: str, args) -> int:
         print(f"== pipeline {spec['name']}: in all, each shared run counted once: "
               f"{cost_line(list(planned.values()), measured_speed(out_dir), out_dir)}")
         if any(study.onset is not None for _, study in studies):
-            print(f"== pipeline {spec['name']}: plus the onset searches' probes, each about the cost of a run at its h0/D")
+            print(f"== pipeline {spec['name']}: plus the onset searches' probes, "
+                  f"each about the cost of a run at its h0/D")
         if dp:
             print(f"== pipeline {spec['name']}: would then run the 2D inflow test at dp = {dp} m")
         print(f"== pipeline {spec['name']}: would then build the report over {target}")

@@ -40,8 +40,8 @@ ETA2_COEF = 0.01
 # v_ij . r_ij and which of two rates is larger change unpredictably from pair to pair, and a
 # mispredicted branch in the pair loop costs more than evaluating both sides. Symmetric pair
 # loop, 2 threads, ns per particle-step, old and new code alternating: 452-563 -> 367-461 on the
-# 4.5 mm pipe bend (from t = 0.14 s), 393-515 -> 353-375 on the benchmark scene after 0.5 s. On
-# the benchmark's early, still lattice-like flow the branches were predictable (-6%).
+# 4.5 mm pipe bend (from t = 0.14 s), 393-515 -> 353-375 on the benchmark scene after 0.5 s;
+# `sphflow bench` (0.2 s, flow still nearly on its lattice) 3.17-3.22M -> 3.42-3.57M particle-steps/s.
 
 
 @njit(cache=True, inline="always")
@@ -130,7 +130,8 @@ def fluid_rates(
                         drho_i += m_j * v_dot_r * f
                         mu = h * v_dot_r / (r2 + eta2)
                         visc_i = larger(visc_i, abs(mu))
-                        pressure_viscous = p_i + p_over_rho2[j] + monaghan_viscosity(alpha, c_i, sound[j], rho_i, rho[j], mu)
+                        pressure_viscous = p_i + p_over_rho2[j] + monaghan_viscosity(
+                            alpha, c_i, sound[j], rho_i, rho[j], mu)
                         s = -m_j * pressure_viscous * f
                         ax_i += s * dx
                         ay_i += s * dy
