@@ -182,7 +182,6 @@ class RunState:
 
 
 def _start_run(config: RunConfig, run_path: Path, allow_unsafe, cache: GaugeCache) -> RunState:
-    require_conduit_scene(config)
     sim, setup = build_simulation(config, allow_unsafe=allow_unsafe)
     run = RunState(sim, setup, Recorder(config, setup, initial_fluid=sim.state.count(FLUID)),
                    SnapshotWriter(config, run_path) if config.output.vtk_snapshots else None)
@@ -275,6 +274,7 @@ def run_one(config: RunConfig, run_path, log_path=None, reference_profile=None,
     Ctrl-C and SIGTERM stop the run at the end of a step, after a checkpoint (_StopSignals).
     """
     validate(config, allow_unsafe=allow_unsafe)
+    require_conduit_scene(config)
     if not (checkpoint_every >= 0.0):
         raise ValueError(f"checkpoint_every = {checkpoint_every!r} is out of range: allowed >= 0 s (0 = never)")
     run_path = Path(run_path)

@@ -214,7 +214,6 @@ def test_shipped_study_files_load(tmp_path, name):
     assert study.description.strip() and study.title
 
 
-
 def test_sphflow_run_refuses_a_verification_scene_before_any_compute(tmp_path, capsys):
     from sphflow.cli import main
 
