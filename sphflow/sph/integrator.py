@@ -177,25 +177,46 @@ def corrector_and_final(n, kind, half_dt, x, y, z, vx, vy, vz, rho, x_n, y_n, z_
                          rho_n, ax, ay, az, drho, rho_floor, xsph_dvx, xsph_dvy, xsph_dvz)
 
 
-#: What :func:`check_particle` found: kept, out of the domain box, or with a bad density/NaN.
+#: What :func:`fluid_verdict` found: kept, out of the domain box, or with a bad density/NaN.
 KEPT, LEFT_DOMAIN, BAD_DENSITY = 0, 1, 2
 
 
 @njit(cache=True, inline="always")
-def check_particle(i, kind, x, y, z, vx, vy, vz, lo_x, lo_y, lo_z, hi_x, hi_y, hi_z, rho, rho_min, rho_max):
-    """Mark fluid particle i GONE if it is outside the box or its density outside [rho_min,
-    rho_max] (NaN fails every test); returns KEPT, LEFT_DOMAIN or BAD_DENSITY."""
-    if kind[i] != FLUID:
+def fluid_verdict(kind_i, x_i, y_i, z_i, vx_i, vy_i, vz_i, rho_i, lo_x, lo_y, lo_z, hi_x, hi_y, hi_z,
+                  rho_min, rho_max):
+    """KEPT, LEFT_DOMAIN or BAD_DENSITY for a particle of kind kind_i at this state: a fluid
+    particle is kept inside the box with its density in [rho_min, rho_max] (NaN fails every
+    test); any other kind is kept.
+
+    Scalars in, a code out: a body that takes the arrays made numba's serial CPU loop around it
+    many times slower than the loop written in place (docs/performance.md)."""
+    if kind_i != FLUID:
         return KEPT
-    inside = (lo_x <= x[i] <= hi_x) and (lo_y <= y[i] <= hi_y) and (lo_z <= z[i] <= hi_z)
-    sane = rho_min <= rho[i] <= rho_max
-    if inside and sane and vx[i] == vx[i] and vy[i] == vy[i] and vz[i] == vz[i]:
+    inside = (lo_x <= x_i <= hi_x) and (lo_y <= y_i <= hi_y) and (lo_z <= z_i <= hi_z)
+    sane = rho_min <= rho_i <= rho_max
+    if inside and sane and vx_i == vx_i and vy_i == vy_i and vz_i == vz_i:
         return KEPT
+    return BAD_DENSITY if inside else LEFT_DOMAIN
+
+
+@njit(cache=True, inline="always")
+def mark_gone(i, kind, vx, vy, vz):
+    """Take particle i out of the flow: GONE, at rest."""
     kind[i] = GONE
     vx[i] = 0.0
     vy[i] = 0.0
     vz[i] = 0.0
-    return BAD_DENSITY if inside else LEFT_DOMAIN
+
+
+@njit(cache=True, inline="always")
+def check_particle(i, kind, x, y, z, vx, vy, vz, lo_x, lo_y, lo_z, hi_x, hi_y, hi_z, rho, rho_min, rho_max):
+    """:func:`fluid_verdict` for particle i, marking it GONE unless KEPT; returns the verdict
+    (the CUDA backend's per-thread body; the CPU loop below calls the same two functions)."""
+    found = fluid_verdict(kind[i], x[i], y[i], z[i], vx[i], vy[i], vz[i], rho[i], lo_x, lo_y, lo_z, hi_x, hi_y,
+                          hi_z, rho_min, rho_max)
+    if found != KEPT:
+        mark_gone(i, kind, vx, vy, vz)
+    return found
 
 
 @njit(cache=True)
@@ -208,10 +229,13 @@ def remove_lost_fluid(n, kind, x, y, z, vx, vy, vz, lo_x, lo_y, lo_z, hi_x, hi_y
     left = 0
     bad = 0
     for i in range(n):
-        found = check_particle(i, kind, x, y, z, vx, vy, vz, lo_x, lo_y, lo_z, hi_x, hi_y, hi_z, rho, rho_min,
-                               rho_max)
+        found = fluid_verdict(kind[i], x[i], y[i], z[i], vx[i], vy[i], vz[i], rho[i], lo_x, lo_y, lo_z, hi_x,
+                              hi_y, hi_z, rho_min, rho_max)
+        if found == KEPT:
+            continue
+        mark_gone(i, kind, vx, vy, vz)
         if found == LEFT_DOMAIN:
             left += 1
-        elif found == BAD_DENSITY:
+        else:
             bad += 1
     return left, bad
