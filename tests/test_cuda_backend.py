@@ -212,3 +212,89 @@ def test_bench_figures_name_the_backend_and_device(capsys):
         bench.check_arguments(0.06, 1, 0.0, compare=True, compare_backends=True)
     with pytest.raises(ValueError, match=r"--backend = 'gpu' is out of range: allowed cpu or cuda"):
         bench.check_arguments(0.06, 1, 0.0, backend="gpu")
+
+
+def test_conduit_copies_the_state_to_the_host_only_when_a_reader_is_due():
+    """A tiny straight conduit (D = 0.12 m at dp = 20 mm: about 560 particles, 750 slots) with its
+    buffer-zone inflow, outflow and gauge-depth match, 16 steps on both backends through
+    Simulation.run with the runner's Recorder (the probes), the gauge match reading its gauge
+    early (from step ~11 on) and a checkpoint (a pickle of the simulation) after step 5.
+
+    Copies: the CUDA backend copies the particle state to the host only when something reads it,
+    so ``host_copies`` equals the number of steps at which a reader read it (a probe sample, a
+    gauge reading, a checkpoint: two readers after the same step share one copy), and no step
+    without a reader adds one; ``device_copies`` is the first upload plus one after each read
+    that a step follows (the reader may have changed the state; a checkpoint only reads, so it
+    sends nothing back). Before this, the hooks copied
+    the carried arrays both ways in every step.
+
+    Results: the probe records, the open boundaries' counts and the state after the steps match
+    the CPU backend, to the module's 1e-10 (the same reasoning: same formulae and particle order,
+    other summation order; the open boundaries' decisions and the new slices' slots are exact,
+    which the layout check confirms)."""
+    from sphflow.config import FluidConfig
+    from sphflow.runner import Recorder
+    from sphflow.scenes import StraightPipe
+
+    steps, checkpoint_after = 16, 5
+    config = RunConfig(scene=StraightPipe(length=0.12, gauge_distance=0.06, diameter=0.12, froude=3.0),
+                       fluid=FluidConfig(sound_speed=35.0), numerics=NumericsConfig(dp=0.02),
+                       time=TimeConfig(t_end=0.3, stop_when_steady=False, output_interval=0.0006))
+    runs = {}
+    for backend in ("cpu", "cuda"):
+        c = replace(config, numerics=replace(config.numerics, backend=backend))
+        sim, setup = build_simulation(c)
+        recorder = Recorder(c, setup)
+        controller = setup.info["gauge_controller"]
+        controller.measure_from = controller.next_sample = 0.0015  # its first reading inside the 16 steps
+        reads, copies = [], []
+
+        def recorder_sample(s, reads=reads, sample=recorder.sample):
+            reads.append((s.steps, "probes"))
+            sample(s)
+
+        def stop(s, reads=reads, copies=copies, controller=controller, readings=[0]):
+            if len(controller.samples) > readings[0]:  # the gauge match read its gauge in this step
+                readings[0] = len(controller.samples)
+                reads.append((s.steps, "gauge"))
+            if s.steps == checkpoint_after:
+                reads.append((s.steps, "checkpoint"))
+                pickle.dumps(s)  # what a checkpoint writes
+            copies.append((s.steps, getattr(s, "host_copies", 0)))
+            return False
+
+        inflow = setup.info["inflow"]
+        x_tail = inflow.x_tail
+        sim.run(c.time.t_end, sample=recorder_sample, sample_interval=c.time.output_interval, max_steps=steps,
+                stop=stop)
+        assert round((x_tail + sim.time * inflow.velocity - inflow.x_tail) / inflow.dp) >= 1  # a slice was placed
+        runs[backend] = (sim, setup, recorder, reads, copies, controller)
+
+    cpu, cpu_setup, cpu_recorder, cpu_reads, _, cpu_controller = runs["cpu"]
+    gpu, gpu_setup, gpu_recorder, reads, copies, controller = runs["cuda"]
+    assert gpu.steps == cpu.steps == steps
+    assert reads == cpu_reads
+    assert len(controller.samples) == len(cpu_controller.samples) >= 1
+    read_steps = sorted({k for k, _ in reads})
+    assert {"probes", "gauge", "checkpoint"} == {kind for _, kind in reads}
+    assert len(read_steps) >= 4 and 0 in read_steps and checkpoint_after in read_steps
+    assert gpu.host_copies == len(read_steps)
+    # a checkpoint only reads (pickling changes nothing), so it sends nothing back
+    assert gpu.device_copies == 1 + len({k for k, kind in reads if kind != "checkpoint" and k < steps})
+    for after, copied in copies:
+        # after step j: one copy per state read so far (the probes read the state of step k before
+        # step k + 1, the gauge match and the checkpoint after step k); none for a step unread
+        assert copied == len({k for k, kind in reads if k + (kind == "probes") <= after}), (after, copies, reads)
+    assert gpu_setup.info["inflow"].entered == cpu_setup.info["inflow"].entered > 0
+    assert gpu_setup.info["outflow"].left_outflow == cpu_setup.info["outflow"].left_outflow > 0
+    want, got = cpu_recorder.arrays(), gpu_recorder.arrays()
+    assert len(want["time"]) >= 3
+    for key, values in want.items():
+        finite = np.isfinite(values)
+        assert np.array_equal(np.isfinite(got[key]), finite), key
+        if finite.any():
+            scale = np.abs(values[finite]).max()
+            assert np.abs(got[key][finite] - values[finite]).max() <= TOL * max(scale, 1e-300), key
+    assert np.array_equal(controller.samples, cpu_controller.samples) or \
+        np.allclose(controller.samples, cpu_controller.samples, rtol=TOL, atol=0.0)
+    compare_states(cpu, gpu)

@@ -30,13 +30,23 @@ the loops (a thread per particle instead of prange), the reductions and the sort
 - Time step: a min-reduction on the device (shared memory per block, an atomic min per block);
   only the two limits come back to the host. Pair and lost-particle counts are summed on the
   device and read once per step.
-- Post-step hooks (open boundaries, the gauge match) are host code: the carried arrays are
-  copied to the host, the hooks run on ``self.state`` and the carried arrays go back. Scenes
-  without hooks (dam breaks, tanks) move no particle data between host and device in a step.
+- Post-step hooks. The open boundaries (open_boundaries.PlaneOutflow and BufferInflow) run on
+  the device: kernels that call their per-particle bodies (outflow_particle, release_particle,
+  place_particle), with the hooks' own host bookkeeping (BufferInflow.advance: which slices are
+  due; check_pool; slice_z) deciding what they do. New slices take the first GONE slots in index
+  order, found by a scan of a GONE flag, as np.flatnonzero does on the CPU, so the slots match.
+  Only a count per hook comes back (particles released, particles out), and a due slice's
+  template (a few dozen numbers) goes up. Any other hook (the
+  gauge-depth match) runs on the host and reads ``sim.state`` when it needs it, which copies the
+  state then and only then (below): the gauge match reads it once per gauge reading.
 - Probes and every other reader of ``sim.state`` get the host state copied back at that
-  moment (the property :attr:`CudaSimulation.state`), i.e. only when a sample is due; a reader
-  may change the host state (a checkpoint restore, a test), so it is copied to the device again
-  before the next step.
+  moment (the property :attr:`CudaSimulation.state`), i.e. only when a sample, a gauge reading or
+  a checkpoint is due; a reader may change the host state (a checkpoint restore, a column change
+  of the gauge match, a test), so the carried arrays go back to the device before the next
+  kernel. A step with no reader copies no particle data either way, in any scene; what crosses
+  in every step is a handful of scalars (the sort's two counts, the two time-step limits, the
+  three counters, a count per open boundary). ``host_copies`` and ``device_copies`` count the
+  state's copies (tests/test_cuda_backend.py checks them against the samples due).
 
 float64 throughout, as on the CPU. Under numba's CUDA simulator (NUMBA_ENABLE_CUDASIM=1) the
 same kernels run as Python on the CPU (slowly): that is how the tests check them against the
@@ -54,9 +64,10 @@ from numba import cuda, float64, int32, int64
 from numba.core.registry import CPUDispatcher
 
 from ..config import check_backend
-from . import eos, equations, integrator, neighbours
+from . import eos, equations, integrator, neighbours, open_boundaries
+from .open_boundaries import BufferInflow, PlaneOutflow
 from .simulation import NumericalFailure, Simulation
-from .state import FLUID, ParticleState
+from .state import FLUID, GONE, ParticleState
 
 #: Whether the kernels run in numba's CUDA simulator (NUMBA_ENABLE_CUDASIM=1).
 SIMULATOR = type(cuda.get_current_device()).__name__ == "FakeCUDADevice"
@@ -112,6 +123,9 @@ check_particle = device_function(integrator.check_particle)
 tait_terms_gamma7 = device_function(eos.tait_terms_gamma7)
 tait_terms = device_function(eos.tait_terms)
 cell_key = device_function(neighbours.cell_key)
+release_particle = device_function(open_boundaries.release_particle)
+outflow_particle = device_function(open_boundaries.outflow_particle)
+place_particle = device_function(open_boundaries.place_particle)
 
 LEFT_DOMAIN, BAD_DENSITY = integrator.LEFT_DOMAIN, integrator.BAD_DENSITY
 
@@ -371,6 +385,44 @@ def k_sort_figures(cell_start, ncells, out):
         out[1] = cell_start[2 * ncells]
 
 
+@cuda.jit
+def k_outflow(n, kind, x, y, z, vx, vy, vz, px, py, pz, nx, ny, nz, out):
+    """open_boundaries.remove_outflow: out[0] += fluid past the outflow plane, now GONE."""
+    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+        if outflow_particle(i, kind, x, y, z, vx, vy, vz, px, py, pz, nx, ny, nz):
+            cuda.atomic.add(out, 0, 1)
+
+
+@cuda.jit
+def k_release(n, kind, x, x_in, out):
+    """open_boundaries.release_buffer: out[0] += buffer particles at or past x_in, now FLUID."""
+    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+        if release_particle(i, kind, x, x_in):
+            cuda.atomic.add(out, 0, 1)
+
+
+@cuda.jit
+def k_gone_flags(n, kind, flag):
+    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+        flag[i] = 1 if kind[i] == GONE else 0
+
+
+@cuda.jit
+def k_place_slices(n, kind, rank, per_slice, wanted, x_slices, template_y, z_values, template_rho, velocity,
+                   velocity_z, mass_value, x, y, z, vx, vy, vz, rho, mass):
+    """BufferInflow._place_slices: the j-th GONE slot in index order (rank[i] = j + 1, an inclusive
+    scan of the GONE flags) takes particle j % per_slice of slice j // per_slice, for j < wanted,
+    as np.flatnonzero(kind == GONE)[:wanted] does on the CPU; z_values[j] is that particle's z."""
+    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+        if kind[i] == GONE:
+            j = rank[i] - 1
+            if j < wanted:
+                m = j // per_slice
+                t = j - m * per_slice
+                place_particle(i, x_slices[m], template_y[t], z_values[j], template_rho[t], velocity, velocity_z,
+                               mass_value, x, y, z, vx, vy, vz, rho, mass, kind)
+
+
 def blocks(n: int) -> int:
     wanted = max(1, (int(n) + BLOCK - 1) // BLOCK)
     return wanted if MAX_BLOCKS is None else min(wanted, MAX_BLOCKS)
@@ -405,9 +457,15 @@ class CudaSimulation(Simulation):
         self._d: dict = {}
         self._host_touched = True  # the host holds the newest state: copy it up before computing
         self._device_newer = False  # the device holds a newer state than the host
-        self._in_hooks = False
         self._n_active = state.n_active
         self._n_moving = 0
+        self.host_copies = 0
+        """Copies of the particle state from the device to the host (:meth:`sync_to_host`): one per
+        read of ``state`` while the device is ahead, i.e. per probe sample, gauge reading,
+        checkpoint or other host reader; none in a step that has no reader."""
+        self.device_copies = 0
+        """Copies of the particle state from the host to the device: the first, and one after
+        each host read (the reader may have changed it)."""
         super().__init__(state, lo, hi, dims, fluid, numerics, pair_loop="gather")
 
     # ------------------------------------------------------------- host <-> device
@@ -416,10 +474,10 @@ class CudaSimulation(Simulation):
     def state(self) -> ParticleState:
         """The particle state on the host, copied back from the device if it is newer there.
 
-        The caller may change it, so it goes back to the device before the next step.
+        The caller may change it, so its carried arrays go back to the device before the next
+        kernel runs. Post-step hooks that run on the host read it the same way, so a hook that
+        does not read it in a step (the gauge match between its readings) costs no copy.
         """
-        if self._in_hooks:
-            return self._host
         if self._device_newer:
             self.sync_to_host()
         self._host_touched = True
@@ -458,15 +516,27 @@ class CudaSimulation(Simulation):
         h.n_active = self._n_active
 
     def _ensure_device(self) -> None:
-        """Copy the host state up if it may have changed; allocate the device's own arrays once."""
+        """Copy the host state up if it may have changed; allocate the device's own arrays once.
+
+        The first time (and after a checkpoint is restored, or the slots change) every array
+        and the cell tables go up. After a host read only the carried arrays do: the step
+        recomputes every other array (cell keys and table in the sort, the t^n copies in the
+        save, the EOS terms and rates in each force evaluation) before it reads it.
+        """
         if not self._host_touched:
             return
         h, d, g = self._host, self._d, self.grid
+        n = h.n_total
+        full = "order" not in d or d["order"].shape[0] != n or any(k not in d for k in self._host_names())
+        self.device_copies += 1
+        if not full:
+            self._upload(ParticleState.CARRIED)
+            self._host_touched = False
+            return
         self._upload(self._host_names())
         d["cell_start"] = cuda.to_device(g.cell_start)
         d["near_walls"] = cuda.to_device(g.near_walls)
         self._near_walls_count = g.near_walls_count
-        n = h.n_total
         if "order" not in d or d["order"].shape[0] != n:
             d["order"] = cuda.device_array(n, dtype=np.int32)
             d["counts"] = cuda.device_array(n, dtype=np.int32)
@@ -479,6 +549,7 @@ class CudaSimulation(Simulation):
             d["limits"] = cuda.device_array(2, dtype=np.float64)
             d["figures"] = cuda.device_array(2, dtype=np.int32)
             d["fluid"] = cuda.device_array(1, dtype=np.int64)
+            d["hook_count"] = cuda.device_array(1, dtype=np.int64)
         self._host_touched = False
 
     def sync_to_host(self) -> None:
@@ -491,6 +562,7 @@ class CudaSimulation(Simulation):
         g.near_walls = self._d["near_walls"].copy_to_host()
         g.near_walls_count = self._near_walls_count
         self._device_newer = False
+        self.host_copies += 1
 
     def __getstate__(self):
         """For a checkpoint: the host state brought up to date, without the device's arrays."""
@@ -499,11 +571,13 @@ class CudaSimulation(Simulation):
         d["_d"] = {}
         d["_host_touched"] = True
         d["_device_newer"] = False
-        d["_in_hooks"] = False
         return d
 
     def __setstate__(self, d):
         check_backend(d["numerics"])
+        d.pop("_in_hooks", None)  # a checkpoint of an earlier version
+        d.setdefault("host_copies", 0)
+        d.setdefault("device_copies", 0)
         self.__dict__.update(d)
 
     def nbytes(self) -> int:
@@ -652,15 +726,61 @@ class CudaSimulation(Simulation):
         return dt
 
     def _run_hooks(self, dt: float) -> None:
-        """The post-step hooks on the host's carried arrays (module docstring)."""
-        self._download(ParticleState.CARRIED)
-        self._in_hooks = True
-        try:
-            for hook in self.post_step:
+        """The post-step hooks, in order (module docstring).
+
+        The open boundaries of sphflow.sph.open_boundaries run on the device (their kernels call
+        the CPU hooks' per-particle bodies; their host bookkeeping is the hooks' own methods);
+        any other hook runs on the host and gets the host state when it reads ``sim.state``.
+        """
+        for hook in self.post_step:
+            on_device = DEVICE_HOOKS.get(type(hook))
+            if on_device is None:
                 hook(self, dt)
-        finally:
-            self._in_hooks = False
-        self._upload(ParticleState.CARRIED)
+            else:
+                on_device(self, hook, dt)
+
+    def _hook_count(self, launch) -> int:
+        """Zero the device's hook counter, ``launch(counter)``, and read the counter back."""
+        out = self._d["hook_count"]
+        k_fill[1, 1](1, out, 0)
+        launch(out)
+        return int(out.copy_to_host()[0])
+
+    def _outflow_on_device(self, hook: PlaneOutflow, dt: float) -> None:
+        """PlaneOutflow.__call__ on the device arrays."""
+        self._ensure_device()
+        self._device_newer = True
+        d, p, q = self._d, hook.point, hook.normal
+        n = self._n_active
+        hook.left_outflow += self._hook_count(lambda out: k_outflow[blocks(n), BLOCK](
+            n, d["kind"], d["x"], d["y"], d["z"], d["vx"], d["vy"], d["vz"], p[0], p[1], p[2], q[0], q[1], q[2],
+            out))
+
+    def _inflow_on_device(self, hook: BufferInflow, dt: float) -> None:
+        """BufferInflow.__call__ on the device arrays: the release of buffer past x_in, then the
+        new slices (hook.advance says which) in the first GONE slots, as on the CPU."""
+        self._ensure_device()
+        self._device_newer = True
+        d = self._d
+        n = self._host.n_total  # as on the CPU: slots filled since the last sort lie past n_active
+        hook.entered += self._hook_count(lambda out: k_release[blocks(n), BLOCK](n, d["kind"], d["x"], hook.x_in,
+                                                                                 out))
+        new_slices = hook.advance(dt)
+        if not new_slices:
+            return
+        k = len(hook.template_yz)
+        rank = d["gone"]  # the sort's scratch: the next sort fills it afresh
+        k_gone_flags[blocks(n), BLOCK](n, d["kind"], rank)
+        self._scan(rank, n)
+        free = int(rank[n - 1:n].copy_to_host()[0])
+        hook.check_pool(self, free, len(new_slices))
+        z_values = np.concatenate([hook.slice_z(x_slice) for x_slice in new_slices])  # the CPU's arithmetic
+        x_slices = np.array(new_slices, dtype=np.float64)
+        k_place_slices[blocks(n), BLOCK](
+            n, d["kind"], rank, k, k * len(new_slices), cuda.to_device(x_slices),
+            cuda.to_device(np.ascontiguousarray(hook.template_yz[:, 0])), cuda.to_device(z_values),
+            cuda.to_device(hook.template_rho), hook.velocity, -hook.slope * hook.velocity, hook.particle_mass,
+            d["x"], d["y"], d["z"], d["vx"], d["vy"], d["vz"], d["rho"], d["mass"])
 
     def apply_shepard_filter(self) -> None:
         """Shepard-filtered fluid densities (seed Eqs. 6-7), on the device."""
@@ -672,3 +792,7 @@ class CudaSimulation(Simulation):
                                     d["cell"], d["cell_start"], (g.n0, g.n1, g.n2, g.reach), self.h, self.sigma,
                                     d["spare_f8"])
         k_copy[blocks(n), BLOCK](n, d["spare_f8"], d["rho"])
+
+
+#: Post-step hooks with a device implementation (exact types: a subclass may do more on the host).
+DEVICE_HOOKS = {PlaneOutflow: CudaSimulation._outflow_on_device, BufferInflow: CudaSimulation._inflow_on_device}

@@ -34,14 +34,40 @@ from .state import BUFFER, FLUID, GONE
 
 
 @njit(cache=True)
+def release_particle(i, kind, x, x_in):
+    """Particle i becomes fluid if it is buffer at or past x_in; returns 1 if it did, else 0.
+
+    The per-particle body of :func:`release_buffer`, shared with the CUDA backend's kernel
+    (sphflow.sph.cuda_backend compiles it as a device function)."""
+    if kind[i] == BUFFER and x[i] >= x_in:
+        kind[i] = FLUID
+        return 1
+    return 0
+
+
+@njit(cache=True)
 def release_buffer(n, kind, x, x_in):
     """Turn buffer particles at or past x_in into fluid; returns how many."""
     released = 0
     for i in range(n):
-        if kind[i] == BUFFER and x[i] >= x_in:
-            kind[i] = FLUID
-            released += 1
+        released += release_particle(i, kind, x, x_in)
     return released
+
+
+@njit(cache=True)
+def outflow_particle(i, kind, x, y, z, vx, vy, vz, px, py, pz, nx, ny, nz):
+    """Fluid particle i with (r - p_out) . n_out > 0 becomes GONE (at rest); returns 1 if it did.
+
+    The per-particle body of :func:`remove_outflow`, shared with the CUDA backend."""
+    if kind[i] != FLUID:
+        return 0
+    if (x[i] - px) * nx + (y[i] - py) * ny + (z[i] - pz) * nz > 0.0:
+        kind[i] = GONE
+        vx[i] = 0.0
+        vy[i] = 0.0
+        vz[i] = 0.0
+        return 1
+    return 0
 
 
 @njit(cache=True)
@@ -49,15 +75,24 @@ def remove_outflow(n, kind, x, y, z, vx, vy, vz, px, py, pz, nx, ny, nz):
     """Mark fluid with (r - p_out) . n_out > 0 as GONE; returns how many."""
     removed = 0
     for i in range(n):
-        if kind[i] != FLUID:
-            continue
-        if (x[i] - px) * nx + (y[i] - py) * ny + (z[i] - pz) * nz > 0.0:
-            kind[i] = GONE
-            vx[i] = 0.0
-            vy[i] = 0.0
-            vz[i] = 0.0
-            removed += 1
+        removed += outflow_particle(i, kind, x, y, z, vx, vy, vz, px, py, pz, nx, ny, nz)
     return removed
+
+
+@njit(cache=True)
+def place_particle(i, x_value, y_value, z_value, rho_value, velocity, velocity_z, mass_value,
+                   x, y, z, vx, vy, vz, rho, mass, kind):
+    """Slot i becomes a buffer particle at (x_value, y_value, z_value): the per-particle body of
+    :func:`place_slice`, shared with the CUDA backend."""
+    x[i] = x_value
+    y[i] = y_value
+    z[i] = z_value
+    vx[i] = velocity
+    vy[i] = 0.0
+    vz[i] = velocity_z
+    rho[i] = rho_value
+    mass[i] = mass_value
+    kind[i] = BUFFER
 
 
 @njit(cache=True)
@@ -65,16 +100,8 @@ def place_slice(slots, template_y, template_z, template_rho, x_slice, velocity, 
                 x, y, z, vx, vy, vz, rho, mass, kind):
     """Put one buffer slice at x_slice into the given GONE slots."""
     for k in range(template_y.shape[0]):
-        i = slots[k]
-        x[i] = x_slice
-        y[i] = template_y[k]
-        z[i] = template_z[k]
-        vx[i] = velocity
-        vy[i] = 0.0
-        vz[i] = velocity_z
-        rho[i] = template_rho[k]
-        mass[i] = mass_value
-        kind[i] = BUFFER
+        place_particle(slots[k], x_slice, template_y[k], template_z[k], template_rho[k], velocity, velocity_z,
+                       mass_value, x, y, z, vx, vy, vz, rho, mass, kind)
 
 
 class BufferInflow:
@@ -130,28 +157,42 @@ class BufferInflow:
         s = sim.state
         k = len(self.template_yz)
         free = np.flatnonzero(s.kind[: s.n_total] == GONE)
-        if len(free) < k * len(x_slices):  # a gap in the column would silently change the inflow
-            raise NumericalFailure(
-                f"inflow particle pool exhausted at t = {sim.time:.4g} s: {len(free)} free slots, "
-                f"{k * len(x_slices)} needed for {len(x_slices)} slice(s) of {k} (more fluid stays in the "
-                f"domain than the scene allowed for)")
+        self.check_pool(sim, len(free), len(x_slices))
         for m, x_slice in enumerate(x_slices):
-            z_slice = self.template_yz[:, 1] + self.slope * (self.x_in - x_slice)
-            place_slice(free[m * k:(m + 1) * k], self.template_yz[:, 0], z_slice, self.template_rho,
+            place_slice(free[m * k:(m + 1) * k], self.template_yz[:, 0], self.slice_z(x_slice), self.template_rho,
                         float(x_slice), self.velocity, -self.slope * self.velocity, self.particle_mass,
                         s.x, s.y, s.z, s.vx, s.vy, s.vz, s.rho, s.mass, s.kind)
+
+    def slice_z(self, x_slice: float) -> np.ndarray:
+        """z of the template's particles in a slice at ``x_slice`` (the invert falls along x)."""
+        return self.template_yz[:, 1] + self.slope * (self.x_in - x_slice)
+
+    def check_pool(self, sim, free: int, slices: int) -> None:
+        """Refuse to place ``slices`` slices in ``free`` GONE slots if they do not hold them."""
+        k = len(self.template_yz)
+        if free < k * slices:  # a gap in the column would silently change the inflow
+            raise NumericalFailure(
+                f"inflow particle pool exhausted at t = {sim.time:.4g} s: {free} free slots, "
+                f"{k * slices} needed for {slices} slice(s) of {k} (more fluid stays in the "
+                f"domain than the scene allowed for)")
+
+    def advance(self, dt: float) -> list[float]:
+        """Move the column's tail on by V_b dt; returns the x of each slice now due at the upstream
+        end (recycle mode; none in preload mode). Host bookkeeping shared by both backends."""
+        self.x_tail += self.velocity * dt
+        if self.mode != "recycle":
+            return []
+        new_slices = []
+        while self.x_tail - self.dp >= self.x_in - self.buffer_length:
+            self.x_tail -= self.dp
+            new_slices.append(self.x_tail)
+        return new_slices
 
     def __call__(self, sim, dt: float) -> None:
         s = sim.state
         n = s.n_total  # slots filled in this hook lie past n_active until the next sort
         self.entered += release_buffer(n, s.kind, s.x, self.x_in)
-        self.x_tail += self.velocity * dt
-        if self.mode != "recycle":
-            return
-        new_slices = []
-        while self.x_tail - self.dp >= self.x_in - self.buffer_length:
-            self.x_tail -= self.dp
-            new_slices.append(self.x_tail)
+        new_slices = self.advance(dt)
         if new_slices:
             self._place_slices(sim, new_slices)
 
