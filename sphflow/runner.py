@@ -28,6 +28,7 @@ from .config import RunConfig, run_id, to_dict, validate
 from .diagnostics.classify import FLOW_CLASSES, UNSTABLE, classify
 from .diagnostics.loss import bend_loss, bend_loss_warning, profile_cv_rmse, read_reference_profile
 from .diagnostics.steady import SteadyDetector
+from .hydraulics import measured_froude_number
 from .io.checkpoint import DEFAULT_EVERY_S as DEFAULT_CHECKPOINT_EVERY_S
 from .io.checkpoint import checkpoint_path, read_checkpoint, remove_checkpoint, write_checkpoint
 from .io.gauge_cache import GaugeCache, inflow_key
@@ -484,9 +485,8 @@ def achieved_inflow(gauge_mean: float, discharge_mean: float, h0: float, diamete
     depth is within the gauge tolerance of h0 (1/0; NaN when the run has no steady mean)."""
     if not (math.isfinite(gauge_mean) and gauge_mean > 0.0):
         return {"h0_over_D_achieved": math.nan, "froude_achieved": math.nan, "gauge_met": math.nan}
-    froude = discharge_mean / math.sqrt(gravity * diameter * gauge_mean**4) if math.isfinite(discharge_mean) \
-        else math.nan
-    return {"h0_over_D_achieved": gauge_mean / diameter, "froude_achieved": froude,
+    return {"h0_over_D_achieved": gauge_mean / diameter,
+            "froude_achieved": measured_froude_number(discharge_mean, gauge_mean, diameter, gravity),
             "gauge_met": float(abs(gauge_mean / h0 - 1.0) <= tolerance)}
 
 

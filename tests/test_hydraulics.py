@@ -327,3 +327,17 @@ def test_low_level_screening_bad_input():
             contains=["theta_rad", "-0.2"])
     _raises(hy.screening_outer_wall_depth_profile, 0.2, -2.0, 0.5,
             contains=["V0", "-2"])
+
+
+def test_measured_froude_number_is_fr0_and_nan_where_nothing_was_measured():
+    """The NaN-tolerant Fr0 of a run's measured means: the same number as froude_number on
+    valid input (scalar and array), NaN where the depth or the discharge is missing or the depth
+    is not positive, and no error for a depth above D (a measurement, not an input)."""
+    from sphflow.hydraulics import froude_number, measured_froude_number
+    assert measured_froude_number(0.0224, 0.09, 0.15) == pytest.approx(froude_number(0.0224, 0.09, 0.15), rel=1e-15)
+    Q = np.array([0.0224, np.nan, 0.0224, 0.0224, 0.01])
+    h = np.array([0.09, 0.09, np.nan, 0.0, 0.16])
+    out = measured_froude_number(Q, h, 0.15)
+    assert out[0] == pytest.approx(froude_number(0.0224, 0.09, 0.15), rel=1e-15)
+    assert np.isnan(out[1:4]).all()
+    assert out[4] == pytest.approx(0.01 / np.sqrt(9.81 * 0.15 * 0.16**4), rel=1e-15)

@@ -13,7 +13,8 @@ One module each; everything public is importable from ``sphflow.hydraulics``.
   (``0 < h <= D``): wetted central angle, flow area, top width, wetted
   perimeter, hydraulic radius, hydraulic depth.
 * ``uniform_flow``: the pipe Froude number ``Fr0 = Q / sqrt(g D h0^4)`` used by the reference
-  paper, its inverse, the mean velocity and the classical Froude number
+  paper (``measured_froude_number`` for a run's measured means, NaN-tolerant), its inverse,
+  the mean velocity and the classical Froude number
   ``V0 / sqrt(g A / b)``; ``uniform_inflow_state`` bundles them.
 * ``screening``: an APPROXIMATE, analytic screening estimate of whether the
   supercritical shock wave at the outer wall of a bend climbs to the pipe
@@ -60,6 +61,7 @@ from .uniform_flow import (
     discharge_from_froude,
     froude_number,
     mean_velocity,
+    measured_froude_number,
     supercritical_threshold_fr0,
     uniform_inflow_state,
 )
@@ -73,6 +75,7 @@ __all__ = [
     "hydraulic_radius",
     "hydraulic_depth",
     "froude_number",
+    "measured_froude_number",
     "discharge_from_froude",
     "mean_velocity",
     "classical_froude_number",

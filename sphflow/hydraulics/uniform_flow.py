@@ -37,6 +37,20 @@ def froude_number(Q, h0, D, g=GRAVITY):
     return _out(Q / np.sqrt(g * D * h0 ** 4))
 
 
+def measured_froude_number(Q, h, D, g=GRAVITY):
+    """:func:`froude_number` of a measured discharge and depth (floats or arrays): NaN where
+    either is missing (NaN) or the depth is not positive, and no range check otherwise.
+
+    A run's steady-window means are results, not input: a run with no steady gauge depth has
+    NaN there, and that must reach its run file and the report as "not measured", not as an
+    error.
+    """
+    Q, h = np.asarray(Q, dtype=float), np.asarray(h, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        fr = np.where(np.isfinite(Q) & np.isfinite(h) & (h > 0.0), Q / np.sqrt(g * D * np.abs(h) ** 4), np.nan)
+    return _out(fr)
+
+
 def discharge_from_froude(Fr0, h0, D, g=GRAVITY):
     """Discharge Q [m^3/s] for a given pipe Froude number (inverse of
     ``froude_number``).

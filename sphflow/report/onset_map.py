@@ -39,6 +39,7 @@ import pandas as pd
 from matplotlib.lines import Line2D
 from matplotlib.path import Path as MplPath
 
+from ..hydraulics import measured_froude_number
 from ..limit_curves import BendGeometry, LimitCurve
 from .collect import GEOMETRY_KEYS, first_present
 from .figures import CLASS_STYLE, EXPERIMENT, new_figure, save_figure
@@ -64,7 +65,9 @@ def achieved_inflow(runs: pd.DataFrame) -> pd.DataFrame:
     gravity = column("fluid.gravity", 9.81).fillna(9.81)
     depth, discharge = column("gauge_depth_mean"), column("discharge_mean")
     h_ach = column("h0_over_D_achieved").fillna(depth / diameter)
-    fr_ach = column("froude_achieved").fillna(discharge / np.sqrt(gravity * diameter * depth**4))
+    fr_ach = column("froude_achieved").fillna(pd.Series(
+        measured_froude_number(discharge.to_numpy(), depth.to_numpy(), diameter.to_numpy(), gravity.to_numpy()),
+        index=out.index))
     tolerance = column("scene.gauge_tolerance", 0.02).fillna(0.02)
     met = column("gauge_met")
     derived = (np.abs(h_ach / out["h0_over_D_nominal"] - 1.0) <= tolerance).astype(float).where(np.isfinite(h_ach))
