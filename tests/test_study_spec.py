@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from sphflow.study import StudyError, check_config, load_study, select_runs
+from sphflow.config import validate
+from sphflow.study import StudyError, load_study, select_runs
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -210,7 +211,7 @@ def test_a_too_low_sound_speed_needs_an_explicit_opt_in(tmp_path):
     with pytest.raises(StudyError, match="numerics.courant = 2.0 is out of range"):
         load_study(write_study(tmp_path, bad, "still_bad.toml"))
     with pytest.raises(ValueError, match="cannot be let pass"):
-        check_config(run.config, ["numerics.courant"])
+        validate(run.config, allow_unsafe=["numerics.courant"])
 
 
 STAND_INS = {

@@ -10,9 +10,9 @@
 
 from .executors import DaskExecutor, RunOutcome, RunTask, SerialExecutor, execute_run
 from .onset import OnsetResult, OnsetSearch
-from .spec import OnsetSettings, RunSpec, Study, StudyError, check_config, load_study, select_runs
+from .spec import OnsetSettings, RunSpec, Study, StudyError, load_study, select_runs
 from .sweep import SweepResult, sweep
 
-__all__ = ["load_study", "Study", "RunSpec", "OnsetSettings", "StudyError", "check_config", "select_runs",
+__all__ = ["load_study", "Study", "RunSpec", "OnsetSettings", "StudyError", "select_runs",
            "sweep", "SweepResult", "SerialExecutor", "DaskExecutor", "RunTask", "RunOutcome", "execute_run",
            "OnsetSearch", "OnsetResult"]

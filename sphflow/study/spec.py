@@ -70,18 +70,17 @@ of sound below ten times the expected flow speed. A stability study needs exactl
 so ``allow_unsafe = ["fluid.sound_speed"]`` (in [study], a [[grid]] or a [[case]]) lets the
 named check pass for those runs only; every other check still applies. The list travels with
 the run to the run function (keyword ``allow_unsafe``), which must accept it; it is not part
-of the run's identity. See :func:`check_config`.
+of the run's identity. See :func:`sphflow.config.validate`.
 """
 
 from __future__ import annotations
 
 import fnmatch
-import inspect
 import itertools
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -92,8 +91,6 @@ from .onset import OnsetSettings, searches_for
 
 #: Tables that may change run parameters (same names as in a scene file).
 PARAMETER_SECTIONS = ("scene", "fluid", "numerics", "time")
-#: Safety checks this package can let pass on its own when validate() has no allow_unsafe hook.
-UNSAFE_FALLBACKS = ("fluid.sound_speed",)
 
 _STUDY_KEYS = {
     "name": "a folder name of letters, digits, '_', '-' or '.'",
@@ -204,39 +201,6 @@ def select_runs(runs, patterns: list[str] | None) -> list:
     if not patterns:
         return list(runs)
     return [r for r in runs if any(fnmatch.fnmatchcase(r.label, p) for p in patterns)]
-
-
-def check_config(config: RunConfig, allow_unsafe=()) -> RunConfig:
-    """:func:`sphflow.config.validate`, letting the named safety checks pass when asked to.
-
-    If ``validate`` accepts ``allow_unsafe=`` (the hook asked of sphflow.config), it decides.
-    Otherwise the one check known here, ``fluid.sound_speed`` (c0 >= 10 x the flow speed), is
-    let pass by validating a copy with a sound speed that satisfies it: every other check
-    still runs on the real values.
-    """
-    allow_unsafe = tuple(allow_unsafe)
-    if not allow_unsafe:
-        return validate(config)
-    if "allow_unsafe" in inspect.signature(validate).parameters:
-        return validate(config, allow_unsafe=allow_unsafe)
-    unknown = [name for name in allow_unsafe if name not in UNSAFE_FALLBACKS]
-    if unknown:
-        raise ConfigError(f"allow_unsafe = {list(allow_unsafe)!r}: {', '.join(unknown)} cannot be let pass "
-                          f"by this sphflow.config.validate; allowed: {', '.join(UNSAFE_FALLBACKS)}")
-    try:
-        return validate(config)
-    except ConfigError as err:
-        refusal = err
-    c0 = config.fluid.sound_speed
-    if isinstance(c0, bool) or not isinstance(c0, (int, float)) or not (c0 > 0 and math.isfinite(c0)):
-        raise refusal
-    try:
-        speed = float(config.scene.max_flow_speed(config))
-    except Exception:
-        raise refusal from None
-    safe = replace(config, fluid=replace(config.fluid, sound_speed=max(c0, 10.0 * speed)))
-    validate(safe)  # anything still wrong is not the sound-speed rule: it is reported
-    return config
 
 
 # --------------------------------------------------------------------------- tables
@@ -472,10 +436,13 @@ def _label_part(values: Mapping[str, Any]) -> str:
     return ",".join(f"{n}={_format_value(v)}" for n, v in zip(names, values.values()))
 
 
-def _make_spec(path: Path, label: str, base: RunConfig, values: Mapping[str, Any], unsafe) -> RunSpec:
-    config = _apply(path, f"case {label!r}", base, values)
+def _make_spec(path: Path, label: str, base: RunConfig, values: Mapping[str, Any], unsafe,
+               config: RunConfig | None = None) -> RunSpec:
+    """The run ``values`` make of ``base``, validated; ``config`` when the caller built it already."""
+    if config is None:
+        config = _apply(path, f"case {label!r}", base, values)
     try:
-        check_config(config, unsafe)
+        validate(config, allow_unsafe=unsafe)
     except ConfigError as err:
         raise StudyError(f"{path}: case {label!r}: {err}") from None
     return RunSpec(label=label, config=config, run_id=run_id(config), params=dict(values),
@@ -566,10 +533,11 @@ def _onset_probe_spec(path: Path, name: str, base: RunConfig, h0_over_D: float, 
         needed = run_time_needed(probe.scene, probe)[0]
     except (ConfigError, ValueError, TypeError, AttributeError, ZeroDivisionError):
         needed = 0.0  # a probe the scene checks refuse: _make_spec names why
-    if needed > base.time.t_end:
-        values["time.t_end"] = math.ceil(needed * 10.0) / 10.0
+    if needed <= base.time.t_end:
+        return _make_spec(path, label, base, values, unsafe, config=probe)
+    values["time.t_end"] = math.ceil(needed * 10.0) / 10.0
     return _make_spec(path, label, base, values, unsafe)
 
 
-__all__ = ["StudyError", "RunSpec", "OnsetSettings", "Study", "load_study", "select_runs", "check_config",
-           "PARAMETER_SECTIONS", "UNSAFE_FALLBACKS"]
+__all__ = ["StudyError", "RunSpec", "OnsetSettings", "Study", "load_study", "select_runs",
+           "PARAMETER_SECTIONS"]
