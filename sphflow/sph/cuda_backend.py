@@ -31,8 +31,8 @@ the loops (a thread per particle instead of prange), the reductions and the sort
   only the two limits come back to the host. Pair and lost-particle counts are summed on the
   device and read once per step.
 - Post-step hooks. The open boundaries (open_boundaries.PlaneOutflow and BufferInflow) run on
-  the device: kernels that call their per-particle bodies (outflow_particle, release_particle,
-  place_particle), with the hooks' own host bookkeeping (BufferInflow.advance: which slices are
+  the device: kernels that call their per-particle bodies (is_past_outflow, leave_by_outflow,
+  is_released, place_particle), with the hooks' own host bookkeeping (BufferInflow.advance: which slices are
   due; check_pool; slice_z) deciding what they do. New slices take the first GONE slots in index
   order, found by a scan of a GONE flag, as np.flatnonzero does on the CPU, so the slots match.
   Only a count per hook comes back (particles released, particles out), and a due slice's
@@ -123,8 +123,9 @@ check_particle = device_function(integrator.check_particle)
 tait_terms_gamma7 = device_function(eos.tait_terms_gamma7)
 tait_terms = device_function(eos.tait_terms)
 cell_key = device_function(neighbours.cell_key)
-release_particle = device_function(open_boundaries.release_particle)
-outflow_particle = device_function(open_boundaries.outflow_particle)
+is_released = device_function(open_boundaries.is_released)
+is_past_outflow = device_function(open_boundaries.is_past_outflow)
+leave_by_outflow = device_function(open_boundaries.leave_by_outflow)
 place_particle = device_function(open_boundaries.place_particle)
 
 LEFT_DOMAIN, BAD_DENSITY = integrator.LEFT_DOMAIN, integrator.BAD_DENSITY
@@ -389,7 +390,8 @@ def k_sort_figures(cell_start, ncells, out):
 def k_outflow(n, kind, x, y, z, vx, vy, vz, px, py, pz, nx, ny, nz, out):
     """open_boundaries.remove_outflow: out[0] += fluid past the outflow plane, now GONE."""
     for i in range(cuda.grid(1), n, cuda.gridsize(1)):
-        if outflow_particle(i, kind, x, y, z, vx, vy, vz, px, py, pz, nx, ny, nz):
+        if is_past_outflow(kind[i], x[i], y[i], z[i], px, py, pz, nx, ny, nz):
+            leave_by_outflow(i, kind, vx, vy, vz)
             cuda.atomic.add(out, 0, 1)
 
 
@@ -397,7 +399,8 @@ def k_outflow(n, kind, x, y, z, vx, vy, vz, px, py, pz, nx, ny, nz, out):
 def k_release(n, kind, x, x_in, out):
     """open_boundaries.release_buffer: out[0] += buffer particles at or past x_in, now FLUID."""
     for i in range(cuda.grid(1), n, cuda.gridsize(1)):
-        if release_particle(i, kind, x, x_in):
+        if is_released(kind[i], x[i], x_in):
+            kind[i] = FLUID
             cuda.atomic.add(out, 0, 1)
 
 

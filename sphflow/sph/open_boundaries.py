@@ -33,16 +33,18 @@ from .simulation import NumericalFailure
 from .state import BUFFER, FLUID, GONE
 
 
-@njit(cache=True)
-def release_particle(i, kind, x, x_in):
-    """Particle i becomes fluid if it is buffer at or past x_in; returns 1 if it did, else 0.
+# The per-particle tests below take scalars, not the arrays: a loop that calls a function taking
+# the arrays in every iteration runs about 10x slower under numba (measured on these loops, as on
+# integrator.remove_lost_fluid in 2799323); the rare writes take the arrays.
 
-    The per-particle body of :func:`release_buffer`, shared with the CUDA backend's kernel
+
+@njit(cache=True)
+def is_released(kind_i, x_i, x_in):
+    """Whether a particle of kind kind_i at x_i is buffer at or past x_in (it becomes fluid).
+
+    The per-particle test of :func:`release_buffer`, shared with the CUDA backend's kernel
     (sphflow.sph.cuda_backend compiles it as a device function)."""
-    if kind[i] == BUFFER and x[i] >= x_in:
-        kind[i] = FLUID
-        return 1
-    return 0
+    return kind_i == BUFFER and x_i >= x_in
 
 
 @njit(cache=True)
@@ -50,24 +52,27 @@ def release_buffer(n, kind, x, x_in):
     """Turn buffer particles at or past x_in into fluid; returns how many."""
     released = 0
     for i in range(n):
-        released += release_particle(i, kind, x, x_in)
+        if is_released(kind[i], x[i], x_in):
+            kind[i] = FLUID
+            released += 1
     return released
 
 
 @njit(cache=True)
-def outflow_particle(i, kind, x, y, z, vx, vy, vz, px, py, pz, nx, ny, nz):
-    """Fluid particle i with (r - p_out) . n_out > 0 becomes GONE (at rest); returns 1 if it did.
+def is_past_outflow(kind_i, x_i, y_i, z_i, px, py, pz, nx, ny, nz):
+    """Whether a particle is fluid with (r - p_out) . n_out > 0 (it leaves by the outflow).
 
-    The per-particle body of :func:`remove_outflow`, shared with the CUDA backend."""
-    if kind[i] != FLUID:
-        return 0
-    if (x[i] - px) * nx + (y[i] - py) * ny + (z[i] - pz) * nz > 0.0:
-        kind[i] = GONE
-        vx[i] = 0.0
-        vy[i] = 0.0
-        vz[i] = 0.0
-        return 1
-    return 0
+    The per-particle test of :func:`remove_outflow`, shared with the CUDA backend."""
+    return kind_i == FLUID and (x_i - px) * nx + (y_i - py) * ny + (z_i - pz) * nz > 0.0
+
+
+@njit(cache=True)
+def leave_by_outflow(i, kind, vx, vy, vz):
+    """Particle i leaves by the outflow: GONE, at rest (shared with the CUDA backend)."""
+    kind[i] = GONE
+    vx[i] = 0.0
+    vy[i] = 0.0
+    vz[i] = 0.0
 
 
 @njit(cache=True)
@@ -75,7 +80,9 @@ def remove_outflow(n, kind, x, y, z, vx, vy, vz, px, py, pz, nx, ny, nz):
     """Mark fluid with (r - p_out) . n_out > 0 as GONE; returns how many."""
     removed = 0
     for i in range(n):
-        removed += outflow_particle(i, kind, x, y, z, vx, vy, vz, px, py, pz, nx, ny, nz)
+        if is_past_outflow(kind[i], x[i], y[i], z[i], px, py, pz, nx, ny, nz):
+            leave_by_outflow(i, kind, vx, vy, vz)
+            removed += 1
     return removed
 
 
