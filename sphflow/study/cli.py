@@ -42,7 +42,8 @@ def add_execution_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="connect to an existing dask scheduler (e.g. tcp://10.0.0.5:8786) instead of starting one")
     p.add_argument("--workers", type=int, metavar="N",
-                   help="local cluster: worker processes (default: cores / threads per worker)")
+                   help="local cluster: worker processes (default: cores / threads per worker; for a study on "
+                        "numerics.backend = 'cuda', one per visible GPU, each pinned to its GPU, and at most that)")
     p.add_argument("--threads-per-worker", type=int, metavar="N",
                    help="local cluster: numba threads per worker (default: cores / workers, or 1)")
     p.add_argument("--dashboard-address", default="127.0.0.1:8787", metavar="ADDRESS",
@@ -110,8 +111,9 @@ def _check_options(args) -> None:
     check_checkpoint_every(args.checkpoint_every)
 
 
-def make_executor(args, run_function, retries: int):
-    """The executor the options ask for (a local dask cluster starts here)."""
+def make_executor(args, run_function, retries: int, gpus=()):
+    """The executor the options ask for (a local dask cluster starts here). ``gpus``: the
+    devices the local cluster pins one worker each to (:func:`local_gpus`)."""
     from .executors import DaskExecutor, SerialExecutor
 
     if args.executor == "serial":
@@ -119,10 +121,40 @@ def make_executor(args, run_function, retries: int):
     client = None
     if args.scheduler:
         client = connect_scheduler(args.scheduler)
-    return DaskExecutor(client, scheduler=args.scheduler, workers=args.workers,
+    return DaskExecutor(client, scheduler=args.scheduler, workers=None if gpus else args.workers,
                         threads_per_worker=args.threads_per_worker, dashboard_address=args.dashboard_address,
                         retries=retries, run_function=run_function, checkpoint_every=args.checkpoint_every,
-                        own_client=client is not None)
+                        own_client=client is not None, gpus=gpus)
+
+
+def study_backends(study) -> set[str]:
+    """The numerics.backend values of a study's runs (and of its onset probes' base)."""
+    backends = {spec.config.numerics.backend for spec in study.runs}
+    if study.onset is not None:
+        backends.add(study.base.numerics.backend)
+    return backends
+
+
+def local_gpus(args, study, devices=None) -> tuple[str, ...]:
+    """The GPUs a local run of a study on the CUDA backend uses, before anything starts.
+
+    For a study with runs on numerics.backend = "cuda" executed here (not --scheduler): a
+    ConfigError naming the backend and its install where this machine cannot run it, and for
+    the local dask cluster one device per worker (executors.gpu_worker_devices: all visible
+    GPUs, or --workers of them; more workers than GPUs is refused). ``devices`` defaults to
+    executors.visible_gpus(). () for CPU studies, the serial executor and --scheduler.
+    """
+    from ..config import check_backend
+    from .executors import gpu_worker_devices, visible_gpus
+
+    if args.scheduler or "cuda" not in study_backends(study):
+        return ()
+    cuda = next(spec.config for spec in study.runs if spec.config.numerics.backend == "cuda") \
+        if any(spec.config.numerics.backend == "cuda" for spec in study.runs) else study.base
+    check_backend(cuda.numerics)
+    if args.executor != "dask":
+        return ()
+    return gpu_worker_devices(args.workers, visible_gpus() if devices is None else devices)
 
 
 def connect_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT_S):
@@ -196,9 +228,10 @@ def run_sweep_command(args, study=None, planned: dict | None = None) -> int:
         return 0
     if refusals:
         raise ValueError(_refusal_text(refusals))
+    gpus = local_gpus(args, study) if to_run or plan.onset else ()
     check_out_dir(args.out)
     try:
-        with make_executor(args, run_function, retries) as executor:
+        with make_executor(args, run_function, retries, gpus) as executor:
             print(f"{study.name}: {study.title}; {executor.describe()}", flush=True)
             result = sweep(study, executor=executor, **common)
     except KeyboardInterrupt:
@@ -282,4 +315,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 __all__ = ["add_subcommand", "add_execution_options", "add_checkpoint_option", "check_checkpoint_every",
-           "check_execution_options", "run_sweep_command", "make_executor", "build_parser", "main"]
+           "check_execution_options", "run_sweep_command", "make_executor", "study_backends", "local_gpus",
+           "build_parser", "main"]

@@ -19,6 +19,14 @@ and the serial executor retries exceptions the same number of times.
 One run at a time per dask worker: numba's thread pool is shared by the process, so two runs
 in one worker would fight over it. The local cluster gives each worker the resource
 ``run=1`` and every task asks for it; a run then uses the worker's threads through numba.
+
+One run per GPU: for a study whose runs use numerics.backend = "cuda", the local cluster has
+one worker per visible GPU (or ``--workers`` of them, at most one per GPU), and each worker's
+process sees only its own device: CUDA_VISIBLE_DEVICES is set to one entry in the environment
+its nanny starts it with (:class:`PinnedGPUCluster`), so CUDA is initialised there already
+pinned, the run's device 0 is that GPU, and a worker the nanny restarts after a crash keeps it.
+(numba.cuda.select_device in a worker plugin would come too late: importing the CUDA backend
+creates a context on device 0, and every worker would then hold one on the first GPU.)
 """
 
 from __future__ import annotations
@@ -27,6 +35,7 @@ import importlib
 import logging
 import inspect
 import os
+import re
 import socket
 import sys
 import time
@@ -284,6 +293,80 @@ def local_cluster_shape(workers: int | None = None, threads_per_worker: int | No
     return cpus, 1
 
 
+def visible_gpus() -> tuple[str, ...]:
+    """The GPUs this process may use, one CUDA_VISIBLE_DEVICES entry each (an index or a UUID).
+
+    CUDA_VISIBLE_DEVICES when it is set (a batch scheduler's allocation, or the user's choice;
+    empty or -1 hides every GPU, and CUDA ignores the entries from the first invalid one on);
+    otherwise the devices numba-cuda counts (its driver, without creating a context), as
+    indices; none without numba-cuda or a driver.
+    """
+    listed = os.environ.get("CUDA_VISIBLE_DEVICES")
+    if listed is not None:
+        entries = []
+        for entry in (e.strip() for e in listed.split(",")):
+            if not re.fullmatch(r"[0-9]+|(?:GPU|MIG)-[0-9A-Za-z/-]+", entry or ""):
+                break
+            entries.append(entry)
+        return tuple(entries)
+    try:
+        from numba import cuda
+
+        if not cuda.is_available():
+            return ()
+        return tuple(str(i) for i in range(len(cuda.gpus)))
+    except Exception:  # no numba-cuda, a broken driver: no GPU to place runs on
+        return ()
+
+
+def gpu_worker_devices(workers: int | None, devices) -> tuple[str, ...]:
+    """The device of each local worker when the runs use the CUDA backend: worker i gets
+    ``devices[i]`` (a CUDA_VISIBLE_DEVICES entry), one worker per device by default.
+
+    Raises ValueError before anything starts when there is no device, or when ``--workers``
+    asks for more workers than devices (two runs would share a GPU and its memory).
+    """
+    devices = tuple(str(d) for d in devices)
+    if not devices:
+        raise ValueError("numerics.backend = 'cuda': this machine shows no GPU to place the study's runs on "
+                         "(CUDA_VISIBLE_DEVICES and numba.cuda list none); run the sweep where "
+                         "`python -c 'from numba import cuda; cuda.detect()'` lists a GPU, or use "
+                         "numerics.backend = 'cpu'")
+    if workers is None:
+        return devices
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= len(devices):
+        raise ValueError(f"--workers = {workers!r} is out of range for a study on the CUDA backend: allowed an "
+                         f"integer in 1..{len(devices)} (one run per GPU; this machine shows {len(devices)}: "
+                         f"CUDA_VISIBLE_DEVICES {','.join(devices)})")
+    return devices[:workers]
+
+
+def _pinned_cluster_class():
+    from distributed import LocalCluster
+
+    class PinnedGPUCluster(LocalCluster):
+        """A LocalCluster whose worker i sees only GPU ``devices[i]``: CUDA_VISIBLE_DEVICES in the
+        environment its nanny starts the worker process with (see the module docstring)."""
+
+        def __init__(self, devices, **kwargs):
+            self.devices = tuple(devices)
+            super().__init__(n_workers=0, **kwargs)
+            self.scale(len(self.devices))
+            self.sync(self._correct_state)  # start them now, raising if one fails (as LocalCluster does)
+
+        def new_worker_spec(self):
+            free = [i for i in range(len(self.devices)) if i not in self.worker_spec]
+            if not free:
+                raise ValueError(f"every GPU of this cluster has its worker already: {', '.join(self.devices)}")
+            spec = dict(self.new_spec)
+            options = dict(spec["options"])
+            options["env"] = {**options.get("env", {}), "CUDA_VISIBLE_DEVICES": self.devices[free[0]]}
+            spec["options"] = options
+            return {free[0]: spec}
+
+    return PinnedGPUCluster
+
+
 def _dashboard(address: str | None) -> str | None:
     """The dashboard needs bokeh; without it, none is started rather than a warning printed."""
     if not address or address.lower() in ("none", "off"):
@@ -305,6 +388,8 @@ class DaskExecutor:
     ``dashboard_address`` (127.0.0.1 unless told otherwise).
     ``one_run_per_worker`` says whether tasks ask for the ``run=1`` resource; by default
     yes on the local cluster, and on an existing one if every worker offers it.
+    ``gpus`` (CUDA_VISIBLE_DEVICES entries; local cluster only) pins one worker to each: the
+    cluster then has ``len(gpus)`` workers (:func:`gpu_worker_devices` chooses them).
     """
 
     name = "dask"
@@ -312,7 +397,7 @@ class DaskExecutor:
     def __init__(self, client=None, *, scheduler: str | None = None, workers: int | None = None,
                  threads_per_worker: int | None = None, dashboard_address: str | None = "127.0.0.1:8787",
                  retries: int = 2, run_function: Callable | None = None, one_run_per_worker: bool | None = None,
-                 checkpoint_every: float | None = None, own_client: bool | None = None):
+                 checkpoint_every: float | None = None, own_client: bool | None = None, gpus=None):
         from distributed import Client, LocalCluster
 
         self.retries = retries
@@ -322,19 +407,27 @@ class DaskExecutor:
         self._own_client = client is None if own_client is None else own_client
         self._futures: dict = {}
         self._has_dashboard = client is not None or bool(scheduler)
+        self.gpus = tuple(gpus) if gpus else ()
+        if self.gpus and (client is not None or scheduler):
+            raise ValueError("gpus pins the workers of the local cluster; a cluster started elsewhere pins its own "
+                             "(one GPU per worker: CUDA_VISIBLE_DEVICES=i dask worker ..., or --gres=gpu:1 per job)")
         if client is not None:
             self.client = client
         elif scheduler:
             self.client = Client(scheduler)
         else:
-            n, threads = local_cluster_shape(workers, threads_per_worker)
+            if self.gpus and workers is not None and workers != len(self.gpus):
+                raise ValueError(f"workers = {workers!r} with {len(self.gpus)} GPU(s): one worker per GPU")
+            n, threads = local_cluster_shape(len(self.gpus) if self.gpus else workers, threads_per_worker)
             dashboard = _dashboard(dashboard_address)
             self._has_dashboard = dashboard is not None
-            self._cluster = LocalCluster(
-                n_workers=n, threads_per_worker=threads, processes=True, host="127.0.0.1",
-                dashboard_address=dashboard, resources={RUN_RESOURCE: 1},
-                env={"NUMBA_NUM_THREADS": str(threads)},
-            )
+            options = dict(threads_per_worker=threads, processes=True, host="127.0.0.1",
+                           dashboard_address=dashboard, resources={RUN_RESOURCE: 1},
+                           env={"NUMBA_NUM_THREADS": str(threads)})
+            if self.gpus:
+                self._cluster = _pinned_cluster_class()(self.gpus, **options)
+            else:
+                self._cluster = LocalCluster(n_workers=n, **options)
             self.client = Client(self._cluster)
         if one_run_per_worker is None:
             one_run_per_worker = self._cluster is not None or self._workers_offer_run_resource()
@@ -360,6 +453,8 @@ class DaskExecutor:
         link = getattr(self.client, "dashboard_link", None) if self._has_dashboard else None
         if link:
             text += f", dashboard {link}"
+        if self.gpus:
+            text += f"; one GPU per worker (CUDA_VISIBLE_DEVICES {', '.join(self.gpus)})"
         if not self.one_run_per_worker:
             text += f"; workers lack the '{RUN_RESOURCE}=1' resource, so a worker runs up to nthreads runs at once"
         return text
@@ -436,4 +531,5 @@ class DaskExecutor:
 
 __all__ = ["RunTask", "RunOutcome", "RunFileError", "RUN_RESOURCE", "ELSEWHERE", "default_run_function",
            "load_run_function",
-           "accepts_keyword", "execute_run", "SerialExecutor", "DaskExecutor", "local_cluster_shape"]
+           "accepts_keyword", "execute_run", "SerialExecutor", "DaskExecutor", "local_cluster_shape", "visible_gpus",
+           "gpu_worker_devices"]
