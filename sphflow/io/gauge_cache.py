@@ -28,6 +28,10 @@ SCENE_KEYS = ("diameter", "h0_over_D", "froude", "buffer_offset_dp", "prefill", 
 #: of the probe line (2026-12-17; before, only the 2 dp section band, which read 0.3 dp low).
 GAUGE_READING = "colour-support"
 
+#: How a column lays out its partial top row; part of the key for the same reason.
+#: "spread-row": spread evenly over the row (2026-12-17; before, its most central points).
+COLUMN_LAYOUT = "spread-row"
+
 
 def inflow_key(config: RunConfig) -> str:
     """The cache key of a conduit run's inflow (sha256 of its canonical JSON, 16 hex digits).
@@ -41,7 +45,8 @@ def inflow_key(config: RunConfig) -> str:
     inflow = {k: params["scene"].get(k, 0.0) for k in SCENE_KEYS}
     inflow["inflow_to_gauge_m"] = round(gauge.s - scene.centreline.s_inflow, 9)
     keyed = {"schema_version": params["schema_version"], "fluid": params["fluid"],
-             "numerics": params["numerics"], "inflow": inflow, "gauge_reading": GAUGE_READING}
+             "numerics": params["numerics"], "inflow": inflow, "gauge_reading": GAUGE_READING,
+             "column_layout": COLUMN_LAYOUT}
     text = json.dumps(keyed, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 

@@ -58,8 +58,12 @@ class ConduitInflow:
     """Inflow Froude number Fr0 = Q / sqrt(g D h0^4)."""
     gauge_distance: float = 0.3
     """Distance of the gauging section upstream of the bend start (straight pipe: of its end) [m]."""
-    buffer_offset_dp: float = 2.0
-    """delta_z / dp: gap between the wall particles and the buffer column (seed: 2)."""
+    buffer_offset_dp: float = 1.5
+    """delta_z / dp: gap between the first wall layer and the buffer column. The reference paper
+    sets it to the distance its dynamic boundary particles keep the fluid from the wall (about
+    2 dp in its code, its Fig. 5), and found no free-surface disturbance at 1.5 dp; sphflow's keep
+    the fluid 1.40-1.47 dp away (docs/method.md), and a column further out drops and spreads
+    after the inflow section into a standing cross-wave (1.7 dp high at the walls at 2 dp)."""
     buffer_rows: int = 0
     """Rows of the buffer column, set by hand; 0 = chosen automatically (see match_gauge)."""
     match_gauge: bool = True

@@ -6,8 +6,8 @@ gauging section equals h0 (issue 3, item 6). Here a controller does it during sp
 The knob. With the discharge Q prescribed, a column is fixed by the number n of particles in
 one of its slices: V_b = Q / (n dp^2) keeps Q exact on the lattice, and the column's specific
 energy E(n) = top(n) + V_b^2 / (2 g) falls as n grows on the supercritical branch. Between whole
-rows, a partial top row holds the most central particles of the next row, in symmetric pairs,
-so n moves in steps of 2 particles (about 1% of n at dp = 7.5 mm) rather than a whole row (8%
+rows, a partial top row holds particles of the next row spread evenly over its width, in
+symmetric pairs (:func:`spread_over_row`), so n moves in steps of 2 particles (about 1% of n at dp = 7.5 mm) rather than a whole row (8%
 of h0 there). ``top`` is the column's free surface: the top of its highest full row of cells
 plus the partial row's share of a row.
 
@@ -124,9 +124,31 @@ def column_with(diameter: float, dp: float, offset: float, particles: int) -> Co
     below = templates[rows]
     nxt = templates[rows + 1]
     row = nxt[nxt[:, 1] > (below[:, 1].max() if len(below) else -math.inf) + 0.5 * dp]
-    row = row[np.lexsort((row[:, 0], np.abs(row[:, 0])))]
-    template = np.concatenate([below, row[:extra]])
+    template = np.concatenate([below, spread_over_row(row, extra)])
     return Column(particles, rows, extra, template, row_top(dp, offset, rows) + dp * extra / len(row))
+
+
+def spread_over_row(row: np.ndarray, extra: int) -> np.ndarray:
+    """``extra`` of a row's lattice points, spread evenly over its width in symmetric pairs (an odd
+    one at the centre-most free point).
+
+    Spread, not bunched at the centre: a partial row of central particles is a hump one dp high
+    on a flat column, which spreads sideways after the inflow section and leaves a standing
+    cross-wave in the frictionless approach flow (straight pipe at dp = 10 mm, 2026-12-17:
+    the wall bands 2.0 dp above the centreline 0.35 m downstream with a central partial row,
+    1.7 dp with full rows only, at delta_z = 2 dp). Spread, the row's share of a cell is the
+    same across the column, which is what :attr:`Column.top` assumes.
+    """
+    half = row[row[:, 0] > 0.0]
+    half = half[np.argsort(half[:, 0])]
+    pairs = min(extra // 2, len(half))
+    picks = ((np.arange(pairs) + 0.5) * len(half) / max(pairs, 1)).astype(int)
+    chosen = half[picks]
+    out = [chosen, chosen * np.array([-1.0, 1.0])]
+    if extra - 2 * pairs:
+        free = np.setdiff1d(np.arange(len(half)), picks)
+        out.append(half[free[:extra - 2 * pairs]])
+    return np.concatenate(out) if out else np.zeros((0, 2))
 
 
 def supercritical_counts(diameter: float, dp: float, offset: float, discharge: float, gravity: float) -> list[int]:
