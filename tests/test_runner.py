@@ -23,7 +23,9 @@ from sphflow.io.runlog import read_summaries
 from sphflow.study.cost import estimate_run
 from sphflow.runner import run_one
 from sphflow.scenefile import config_from_mapping
+from sphflow.hydraulics import discharge_from_froude
 from sphflow.scenes import PipeBend
+from sphflow.scenes.gauge_matching import column_with, supercritical_counts
 
 
 def tiny_bend(**numerics):
@@ -145,10 +147,11 @@ def test_a_matched_column_is_cached_and_the_next_run_of_that_inflow_starts_from_
 
 
 def test_a_cached_column_that_had_to_be_corrected_is_replaced_by_the_better_one(tmp_path):
-    # A cache entry that is off (14 particles per slice at dp = 20 mm: the gauge 38% too deep
-    # at h0/D = 0.5) is the start; the controller corrects it within the run and the entry must
-    # then hold the corrected column, so the next run of this inflow does not repeat the work.
-    # An entry that does not fit the lattice at all is ignored, not a crash.
+    # A cache entry that is off (the supercritical column whose top is nearest 1.5 h0 at
+    # dp = 20 mm, h0/D = 0.5: 20 particles per slice at delta_z = 1.5 dp) is the start; the
+    # controller corrects it within the run and the entry must then hold the corrected column,
+    # so the next run of this inflow does not repeat the work. An entry that does not fit the
+    # lattice at all is ignored, not a crash.
     base = tiny_bend()
     scene = PipeBend(upstream_length=0.3, downstream_length=0.2, gauge_distance=0.1, h0_over_D=0.5, froude=3.0,
                      gauge_tolerance=0.2)
@@ -160,11 +163,15 @@ def test_a_cached_column_that_had_to_be_corrected_is_replaced_by_the_better_one(
     run_one(config, tmp_path / "ignored.nc", gauge_cache=cache.folder)
     ignored = json.loads(read_run_file(tmp_path / "ignored.nc").attrs["gauge_matching"])
     assert ignored["started_from"] == "uniform velocity V0"
-    cache.store(key, {"particles_per_slice": 14})
+    dp, offset, h0 = config.numerics.dp, scene.buffer_offset_dp * config.numerics.dp, scene.h0_over_D * scene.diameter
+    q = float(discharge_from_froude(scene.froude, h0, scene.diameter, config.fluid.gravity))
+    deep = min(supercritical_counts(scene.diameter, dp, offset, q, config.fluid.gravity),
+               key=lambda n: abs(column_with(scene.diameter, dp, offset, n).top - 1.5 * h0))
+    cache.store(key, {"particles_per_slice": deep})
     run_one(config, tmp_path / "a.nc", gauge_cache=cache.folder)
     record = json.loads(read_run_file(tmp_path / "a.nc").attrs["gauge_matching"])
     assert record["started_from"].startswith("cache ") and record["corrections"] >= 1 and record["matched"]
-    assert record["history"][0]["particles_per_slice"] == 14 and record["particles_per_slice"] < 14
+    assert record["history"][0]["particles_per_slice"] == deep and record["particles_per_slice"] < deep
     assert cache.lookup(key)["particles_per_slice"] == record["particles_per_slice"]
 
 

@@ -73,11 +73,11 @@ def test_gauge_depth_is_h0(uniform_run):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "issue 17 item 3, open: the surface near the walls stands 1.0-1.3 dp above the centreline here "
-    "(measured 2026-12-17: inner 0.1078 m, outer 0.1054 m, centre 0.0952 m; in still water 0.2 dp). "
-    "A column 1.5 dp from the wall instead of the reference paper's 2 dp was flatter at 10 mm "
-    "(0.6 against 0.9 dp, 0.8 m pipe) but not at 7.5 mm (0.58 against 0.47 dp): no inflow change "
-    "found yet that passes"))
+    "issue 17 item 3, open: the approach flow carries a standing cross-wave from the inflow section "
+    "(docs/method.md), and the gauge sits near its crest. With the column at 1.5 dp and its partial "
+    "row spread (4055a53), measured 2026-12-17: inner wall band 0.1068 m against 0.0940 m on the "
+    "centreline, 1.3 dp (before, at 2 dp with a central partial row: 1.0-1.3 dp here, 2.0 dp at the "
+    "crest of a 1 m pipe)"))
 def test_approach_flow_is_flat_across_the_section(uniform_run):
     """Wall bands against the centreline, both read as the highest particle + dp/2 (the same
     measure, so its own bias cancels), time means over the settled flow: within 1 dp."""
