@@ -1,0 +1,51 @@
+"""Session-wide settings of the suite (issue 21, item 7: a suite that runs in minutes).
+
+The suite runs in two pytest-xdist worker processes (``-n 2 --dist loadfile`` in
+pyproject.toml's addopts): most of its wall time is single-threaded Python (building reports,
+writing netCDF files, starting dask clusters and CLI subprocesses, waiting on sleeps), which one
+process leaves one of CI's two cores idle for. ``loadfile`` keeps each test file in one worker,
+so a module-scoped fixture (a shared small physics run) is computed once, not once per worker.
+
+Two numba processes on two cores: numba's OpenMP threads spin-wait between parallel regions and
+slow each other down many times over when two processes do so at once (README, docs/performance.md).
+Passive waiting (``OMP_WAIT_POLICY=passive``, read by libgomp when numba first launches a
+parallel kernel, so it must be set before any test runs one) makes a waiting thread sleep
+instead. It changes no result: the thread count and the split of every loop over the threads are
+the same, so the same floating-point operations run in the same order. Subprocesses started by
+tests inherit it. ``setdefault``: a developer's own setting wins.
+
+The kernels compile once per session: they are ``cache=True`` (numba's on-disk cache,
+``sphflow/sph/__pycache__``), and before the workers start, the controller runs
+tests/warm_numba_cache.py, which compiles every kernel signature the tests use (that script says
+why two workers must not compile them at once). The workers and the CLI subprocesses the tests
+start then load them. Without xdist (``-p no:xdist`` or ``-n 0``) there is one process, which
+compiles each kernel at its first call, so nothing is warmed.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "passive")
+
+
+def pytest_sessionstart(session):
+    config = session.config
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return  # a worker, or no workers at all
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    start = time.monotonic()
+    script = Path(__file__).with_name("warm_numba_cache.py")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True)
+    if done.returncode != 0:  # the tests that build a simulation will say what is wrong
+        print(f"warming numba's cache failed:\n{done.stderr[-2000:]}", file=sys.stderr)
+    config._numba_warm_s = time.monotonic() - start
+
+
+def pytest_terminal_summary(terminalreporter, config):
+    if hasattr(config, "_numba_warm_s"):
+        terminalreporter.write_line(f"numba cache warmed before the workers started: {config._numba_warm_s:.1f} s")
