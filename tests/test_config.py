@@ -6,6 +6,7 @@ configuration tree alone.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -15,6 +16,7 @@ import netCDF4
 import pytest
 
 from sphflow.config import (
+    PROVENANCE_ONLY,
     SCHEMA_VERSION,
     ConfigError,
     FluidConfig,
@@ -471,7 +473,10 @@ def test_kept_runs_keep_their_run_id(path):
     assert config.numerics.backend == "cpu"
     assert rid == path.stem
     assert run_id(config) == rid
-    saved = {k: v for k, v in parameters["numerics"].items() if k not in ADDED}
+    # the saved parameters are the full record (to_dict); the identity leaves out the options
+    # added later at their default and the provenance-only fields (numerics.backend)
+    provenance = {f.name for f in dataclasses.fields(config.numerics) if f.metadata.get("identity") == PROVENANCE_ONLY["identity"]}
+    saved = {k: v for k, v in parameters["numerics"].items() if k not in ADDED and k not in provenance}
     assert identity_dict(config)["numerics"] == saved
 
 
