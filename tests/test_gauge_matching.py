@@ -203,3 +203,24 @@ def test_no_correction_is_started_that_could_not_settle_before_t_end():
     drive(controller, plant, 1.0)
     assert controller.done and not controller.matched and controller.corrections == 0
     assert controller.outcome.startswith("no time left") and plant.changes == []  # the first column stays
+
+
+@pytest.mark.parametrize("dp", [0.01, 0.0075, 0.0045])
+def test_a_partial_top_row_is_spread_over_the_width_not_bunched_at_the_centre(dp):
+    """The partial row's points sit evenly across the row in symmetric pairs, so the column's
+    top is level on average (a central bunch is a hump that leaves a cross-wave, docs/method.md):
+    on each side the chosen points' mean |eta| is within one lattice step of the row's."""
+    from sphflow.scenes.gauge_matching import _full_columns, row_top, spread_over_row
+
+    offset = 1.5 * dp
+    templates = _full_columns(D, dp, offset)
+    rows = max(r for r in range(1, len(templates)) if row_top(dp, offset, r) <= H0)
+    below, nxt = templates[rows], templates[rows + 1]
+    row = nxt[nxt[:, 1] > below[:, 1].max() + 0.5 * dp]
+    for extra in range(2, len(row), 2):
+        chosen = spread_over_row(row, extra)
+        assert len(chosen) == extra and abs(chosen[:, 0].sum()) < 1e-12
+        assert len({tuple(np.round(p / dp, 6)) for p in chosen}) == extra  # distinct lattice points
+        assert abs(np.abs(chosen[:, 0]).mean() - np.abs(row[:, 0]).mean()) <= dp + 1e-12
+        column = column_with(D, dp, offset, len(below) + extra)
+        assert np.array_equal(np.sort(column.template[len(below):], axis=0), np.sort(chosen, axis=0))
