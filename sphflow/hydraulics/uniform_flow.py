@@ -47,7 +47,7 @@ def measured_froude_number(Q, h, D, g=GRAVITY):
     """
     Q, h = np.asarray(Q, dtype=float), np.asarray(h, dtype=float)
     with np.errstate(invalid="ignore", divide="ignore"):
-        fr = np.where(np.isfinite(Q) & np.isfinite(h) & (h > 0.0), Q / np.sqrt(g * D * np.abs(h) ** 4), np.nan)
+        fr = np.where(np.isfinite(Q) & np.isfinite(h) & (h > 0.0), Q / np.sqrt(g * D * h ** 4), np.nan)
     return _out(fr)
 
 

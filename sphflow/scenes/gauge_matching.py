@@ -7,8 +7,8 @@ The knob. With the discharge Q prescribed, a column is fixed by the number n of 
 one of its slices: V_b = Q / (n dp^2) keeps Q exact on the lattice, and the column's specific
 energy E(n) = top(n) + V_b^2 / (2 g) falls as n grows on the supercritical branch. Between whole
 rows, a partial top row holds particles of the next row spread evenly over its width, in
-symmetric pairs (:func:`spread_over_row`), so n moves in steps of 2 particles (about 1% of n at dp = 7.5 mm) rather than a whole row (8%
-of h0 there). ``top`` is the column's free surface: the top of its highest full row of cells
+symmetric pairs (:func:`spread_over_row`), so n moves in steps of 2 particles (about 1% of n
+at dp = 7.5 mm) rather than a whole row (8% of h0 there). ``top`` is the column's free surface: the top of its highest full row of cells
 plus the partial row's share of a row.
 
 The first guess (no measurement yet) is the seed's: the column moves at the uniform-flow
@@ -148,7 +148,7 @@ def spread_over_row(row: np.ndarray, extra: int) -> np.ndarray:
     if extra - 2 * pairs:
         free = np.setdiff1d(np.arange(len(half)), picks)
         out.append(half[free[:extra - 2 * pairs]])
-    return np.concatenate(out) if out else np.zeros((0, 2))
+    return np.concatenate(out)
 
 
 def supercritical_counts(diameter: float, dp: float, offset: float, discharge: float, gravity: float) -> list[int]:

@@ -31,7 +31,7 @@ the loops (a thread per particle instead of prange), the reductions and the sort
   only the two limits come back to the host. Pair and lost-particle counts are summed on the
   device and read once per step.
 - Post-step hooks. The open boundaries (open_boundaries.PlaneOutflow and BufferInflow) run on
-  the device: kernels that call their per-particle bodies (is_past_outflow, leave_by_outflow,
+  the device: kernels that call their per-particle bodies (is_past_outflow, integrator.mark_gone,
   is_released, place_particle), with the hooks' own host bookkeeping (BufferInflow.advance: which slices are
   due; check_pool; slice_z) deciding what they do. New slices take the first GONE slots in index
   order, found by a scan of a GONE flag, as np.flatnonzero does on the CPU, so the slots match.
@@ -125,7 +125,7 @@ tait_terms = device_function(eos.tait_terms)
 cell_key = device_function(neighbours.cell_key)
 is_released = device_function(open_boundaries.is_released)
 is_past_outflow = device_function(open_boundaries.is_past_outflow)
-leave_by_outflow = device_function(open_boundaries.leave_by_outflow)
+mark_gone = device_function(integrator.mark_gone)
 place_particle = device_function(open_boundaries.place_particle)
 
 LEFT_DOMAIN, BAD_DENSITY = integrator.LEFT_DOMAIN, integrator.BAD_DENSITY
@@ -391,7 +391,7 @@ def k_outflow(n, kind, x, y, z, vx, vy, vz, px, py, pz, nx, ny, nz, out):
     """open_boundaries.remove_outflow: out[0] += fluid past the outflow plane, now GONE."""
     for i in range(cuda.grid(1), n, cuda.gridsize(1)):
         if is_past_outflow(kind[i], x[i], y[i], z[i], px, py, pz, nx, ny, nz):
-            leave_by_outflow(i, kind, vx, vy, vz)
+            mark_gone(i, kind, vx, vy, vz)
             cuda.atomic.add(out, 0, 1)
 
 

@@ -29,6 +29,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .integrator import mark_gone
 from .simulation import NumericalFailure
 from .state import BUFFER, FLUID, GONE
 
@@ -67,21 +68,12 @@ def is_past_outflow(kind_i, x_i, y_i, z_i, px, py, pz, nx, ny, nz):
 
 
 @njit(cache=True)
-def leave_by_outflow(i, kind, vx, vy, vz):
-    """Particle i leaves by the outflow: GONE, at rest (shared with the CUDA backend)."""
-    kind[i] = GONE
-    vx[i] = 0.0
-    vy[i] = 0.0
-    vz[i] = 0.0
-
-
-@njit(cache=True)
 def remove_outflow(n, kind, x, y, z, vx, vy, vz, px, py, pz, nx, ny, nz):
     """Mark fluid with (r - p_out) . n_out > 0 as GONE; returns how many."""
     removed = 0
     for i in range(n):
         if is_past_outflow(kind[i], x[i], y[i], z[i], px, py, pz, nx, ny, nz):
-            leave_by_outflow(i, kind, vx, vy, vz)
+            mark_gone(i, kind, vx, vy, vz)  # it leaves by the outflow
             removed += 1
     return removed
 
