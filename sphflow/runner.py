@@ -25,9 +25,10 @@ import numpy as np
 
 from .api import build_simulation
 from .config import RunConfig, run_id, to_dict, validate
-from .diagnostics.classify import FLOW_CLASSES, UNSTABLE, classify
-from .diagnostics.loss import bend_loss, bend_loss_warning, profile_cv_rmse, read_reference_profile
+from .diagnostics.classify import FLOW_CLASSES, UNSTABLE
+from .diagnostics.loss import profile_cv_rmse, read_reference_profile
 from .diagnostics.steady import SteadyDetector
+from .diagnostics.summary import window_results
 from .hydraulics import measured_froude_number
 from .io.checkpoint import DEFAULT_EVERY_S as DEFAULT_CHECKPOINT_EVERY_S
 from .io.checkpoint import checkpoint_path, read_checkpoint, remove_checkpoint, write_checkpoint
@@ -406,39 +407,18 @@ def _results_dataset(config, setup, sim, recorder, failure, reference, reference
     arrays = recorder.arrays()
     n_samples = len(arrays["time"])
     steady = recorder.detector.steady_slice()
-    window = steady if steady is not None else slice(max(0, n_samples - 2 * recorder.window), n_samples)
     dp, D = config.numerics.dp, info["diameter"]
     entered = info["inflow"].entered + recorder.initial_fluid
     leaked = int(arrays["leaked_particles"][-1]) if n_samples else 0
-    flow_class, angles, evidence = classify(
-        window=window, theta_deg=recorder.theta, section_kind=recorder.kinds,
-        crown_wetted=arrays["crown_wetted"], surface_elevation=arrays["surface_elevation"],
-        gauge_depth=arrays["gauge_depth"], h0=info["h0"], diameter=D, dp=dp,
-        dry_arc_dp=arrays["dry_arc_dp"], steady=steady is not None, t_end=config.time.t_end,
+    found = window_results(
+        arrays=arrays, gauge_discharge=np.asarray(recorder.gauge_discharge, dtype=np.float64), steady=steady,
+        window=recorder.window, theta_deg=recorder.theta, section_kind=recorder.kinds, s=recorder.s,
+        gauge=recorder.gauge, h0=info["h0"], diameter=D, dp=dp, t_end=config.time.t_end,
+        invert_z=info["centreline"].invert_z, mean_velocity=info["mean_velocity"], gravity=config.fluid.gravity,
         failure=failure, leaked=leaked, entered=entered)
-    with np.errstate(invalid="ignore"):
-        def mean(name):
-            values = arrays[name][window]
-            if values.size == 0 or steady is None:
-                return np.full(values.shape[1:], np.nan)
-            return np.nanmean(np.where(np.isfinite(values), values, np.nan), axis=0)
-
-        mean_surface = mean("surface_elevation")
-        mean_energy = mean("specific_energy")
-        gauge_mean = float(mean("gauge_depth")) if n_samples else math.nan
-        gauge_q = np.asarray(recorder.gauge_discharge, dtype=np.float64)[window]
-        discharge_mean = float(np.mean(gauge_q)) if steady is not None and gauge_q.size else math.nan
-    centreline = info["centreline"]
-    heads = mean_energy + centreline.invert_z(recorder.s)
-    downstream = np.flatnonzero(recorder.kinds == "downstream")
-    xi = math.nan
-    if len(downstream) and flow_class != UNSTABLE:
-        xi = bend_loss(float(heads[recorder.gauge]), float(heads[downstream[-1]]), info["mean_velocity"],
-                       config.fluid.gravity)
-        evidence["xi_sections"] = [int(recorder.gauge), int(downstream[-1])]
-        xi_warning = bend_loss_warning(xi)
-        if xi_warning:
-            evidence["xi_warning"] = xi_warning
+    flow_class, angles, evidence = found.flow_class, found.angles, found.evidence
+    mean_surface, mean_energy, xi = found.mean_surface, found.mean_energy, found.xi
+    gauge_mean, discharge_mean = found.gauge_mean, found.discharge_mean
     cv = math.nan
     if reference is not None and flow_class != UNSTABLE:
         axis, positions, z_ref = reference

@@ -43,6 +43,18 @@ def window_means_agree(signals: np.ndarray, window: int, tolerance, noise_z: flo
     return bool(np.all(all_nan | (gap <= tol)))
 
 
+def first_steady_sample(signals: np.ndarray, window: int, tolerance, noise_z: float = 0.0, first: int = 0,
+                        min_samples: int = 0) -> int | None:
+    """Replay :class:`SteadyDetector` over a whole record (samples, n): the number of samples
+    after which it first calls the flow steady, or None. ``first`` is the earliest sample the
+    steady window may start at (the detector's last ``restart``), ``min_samples`` the fewest
+    samples before it may answer. The same test, sample by sample, as the detector makes."""
+    for k in range(max(min_samples, first + 2 * window), signals.shape[0] + 1):
+        if window_means_agree(signals[first:k], window, tolerance, noise_z):
+            return k
+    return None
+
+
 class SteadyDetector:
     """Feed it one signal vector per sample; it says when the last 2 windows agree."""
 

@@ -1,0 +1,69 @@
+"""The steady-window replay is the runner's own detection and summary, read again from a run file.
+
+A replay with the run's own window must give back exactly what the run wrote (steady_from,
+class, both wave angles, xi, gauge depth): it re-derives the restarts of the gauge match, the
+earliest stop and the averaging from the file alone, so any drift from the runner shows here.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from sphflow.diagnostics.steady import SteadyDetector, first_steady_sample
+from sphflow.diagnostics.steady_replay import replay, window_halves
+
+ROOT = Path(__file__).resolve().parent.parent
+#: Kept runs of three kinds: the quick study (15 mm, gauge matched), the stability study (15 mm,
+#: a choking run never steady and an inconclusive one) and the 7 mm calibration run (no time
+#: left for the gauge match's second correction).
+KEPT = ["results/quick/runs/1b6a2f2b70f3.nc", "results/stability_15mm/runs/206d668c4333.nc",
+        "results/stability_15mm/runs/736e67ea19d9.nc", "results/sensitivity_dp/runs/257ceaf9707a.nc"]
+
+
+def _same(a: float, b: float) -> bool:
+    return (math.isnan(a) and math.isnan(b)) or a == b
+
+
+@pytest.mark.parametrize("name", KEPT)
+def test_replay_with_the_runs_own_window_gives_back_its_results(name):
+    with xr.open_dataset(ROOT / name) as ds:
+        ds.load()
+    r = replay(ds, 0.2)
+    assert _same(r.steady_from, float(ds.steady_from))
+    assert r.flow_class == int(ds.flow_class)
+    # the two stability runs predate beta_crown/beta_invert; their classes have no angle (beta NaN)
+    assert _same(r.beta_crown, float(ds["beta_crown"] if "beta_crown" in ds else ds["beta"]))
+    assert _same(r.beta_invert, float(ds["beta_invert"] if "beta_invert" in ds else ds["beta"]))
+    assert _same(r.xi, float(ds.xi)) and _same(r.gauge_depth_mean, float(ds.gauge_depth_mean))
+    assert r.stop == pytest.approx(ds.attrs["simulated_time_s"], abs=0.011)  # the last sample, 0.01 s apart
+
+
+def test_a_shorter_window_stops_no_later_on_the_calibration_run():
+    with xr.open_dataset(ROOT / KEPT[-1]) as ds:
+        ds.load()
+    own, short = replay(ds, 0.2), replay(ds, 0.1)
+    assert short.stop < own.stop and short.flow_class == own.flow_class
+    older, newer = window_halves(ds)
+    assert older.steady_from == own.steady_from and newer.stop == own.stop
+
+
+def test_first_steady_sample_is_the_detector_replayed():
+    rng = np.random.default_rng(7)
+    # a drift that dies out, plus noise, in 3 signals; the detector restarts at sample 30
+    n, window = 200, 12
+    t = np.arange(n)
+    signals = np.exp(-t / 25.0)[:, None] * [1.0, -2.0, 0.5] + 0.01 * rng.standard_normal((n, 3))
+    detector = SteadyDetector(window, 0.005, min_samples=40, noise_z=2.0)
+    stopped = None
+    for i, row in enumerate(signals):
+        if i <= 30:
+            detector.restart()
+        if detector.add(row) and stopped is None:
+            stopped = detector.steady_at
+    assert stopped is not None
+    assert first_steady_sample(signals, window, 0.005, 2.0, first=30, min_samples=40) == stopped
