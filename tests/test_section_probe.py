@@ -8,6 +8,13 @@
   linear interpolation between levels dp/8 apart, and is a quarter of the error the probe had
   when it summed only its 2 dp particle band (0.0883 m at 4.5 mm, 0.38 dp low).
 - The hydrostatic tank (3D) at t = 0: a lattice of depth H read on its centre line.
+- A buffer column with a partial top row (sphflow.scenes.gauge_matching.column_with: full
+  rows, then part of the next row spread evenly over the width) swept along the straight
+  upstream reach: the gauge should read the column's own surface, Column.top (the top of its
+  full rows plus the partial row's share of a row), within 0.1 dp for every partial row, as
+  the gauge match moves the column in such sub-row steps. It does not (strict xfail, see
+  docs/method.md "The gauge cannot see a partial top row"): the centreline line reads the row
+  below, or the row above once a particle of the row sits near the centre, up to 0.48 dp off.
 """
 
 import math
@@ -17,7 +24,10 @@ import pytest
 
 from sphflow.api import build_simulation
 from sphflow.config import NumericsConfig, RunConfig, TimeConfig
-from sphflow.diagnostics.sections import (LEVEL_STEP_DP, colour_profile, colour_surface_level)
+from sphflow.diagnostics.sections import (LEVEL_STEP_DP, Section, SectionProbe, colour_profile,
+                                          colour_surface_level)
+from sphflow.scenes.gauge_matching import _full_columns, column_with
+from sphflow.sph.state import ParticleState
 from sphflow.scenefile import load_scene_file
 from sphflow.scenes import HydrostaticTank
 from sphflow.sph.kernels import kernel_sigma
@@ -54,3 +64,43 @@ def test_surface_level_interpolates_between_levels():
     assert colour_surface_level(np.array([1.0, 0.9, 0.3, 0.0]), levels) == pytest.approx(1.0 + 0.4 / 0.6)
     assert colour_surface_level(np.array([1.0, 1.0, 1.0, 0.6]), levels) == 3.0  # wet to the top
     assert math.isnan(colour_surface_level(np.array([0.4, 0.1, 0.0, 0.0]), levels))
+
+
+def _column_slab(column, centreline, s_gauge, dp, h):
+    """Slices of ``column`` dp apart along the straight reach, covering the colour band around s_gauge."""
+    half = int(math.ceil(2.5 * h / dp)) + 1
+    x = s_gauge + dp * np.arange(-half, half + 1)
+    n = len(column.template)
+    px = np.repeat(x, n)
+    py = np.tile(column.template[:, 0], len(x))
+    pz = np.tile(column.template[:, 1], len(x)) + centreline.invert_z(px)
+    count = len(px)
+    return ParticleState(px, py, pz, np.zeros(count), 0.0, np.zeros(count), np.full(count, 1000.0),
+                         np.full(count, 1000.0 * dp**3), np.full(count, FLUID, np.int8))
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "open (issue 17): the gauge reads one vertical line on the centreline, as a DualSPHysics gauge "
+    "point does, and a partial top row spread over the width is invisible to it until a particle "
+    "sits near the centre: measured 2026-12-17 up to 0.48 dp off Column.top at 10, 7 and 4.5 mm. "
+    "A mean of lines dp/4 apart across the section reads it within 0.04 dp, but at 10 mm in the "
+    "straight pipe it reads the flow of the V0 column 8% above h0 (the centreline 4%, the "
+    "cross-wave raises the sides) and the match's two corrections in 0.9 s could not bring it "
+    "within 5%; not adopted"))
+@pytest.mark.parametrize("dp", [0.01, 0.007, 0.0045])
+def test_gauge_reads_the_top_of_a_partial_top_row(dp):
+    config = load_scene_file("studies/scenes/calibration_helical.toml", {"numerics.dp": dp})
+    scene, fluid = config.scene, config.fluid
+    D, offset, h = scene.diameter, scene.buffer_offset_dp * dp, config.numerics.coef_h * dp
+    centreline = scene.centreline
+    s_gauge = -0.3
+    probe = SectionProbe(centreline, D, dp, h, [Section(s_gauge, math.nan, "gauge")], fluid.rho0, fluid.tait_b,
+                         fluid.gamma, fluid.gravity)
+    counts = [len(t) for t in _full_columns(D, dp, offset)]
+    rows = max(r for r in range(1, len(counts)) if offset - dp + r * dp <= 0.6 * D)
+    errors = []
+    for particles in range(counts[rows], counts[rows + 1] + 1, 2):
+        column = column_with(D, dp, offset, particles)
+        depth = probe.sample(_column_slab(column, centreline, s_gauge, dp, h))["depth"][0]
+        errors.append((depth - column.top) / dp)
+    assert max(abs(e) for e in errors) < 0.1, f"gauge minus column top [dp]: {np.round(errors, 3)}"
