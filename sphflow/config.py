@@ -314,6 +314,19 @@ def to_dict(config: RunConfig, include_output: bool = True) -> dict:
     return _as_data(config, include_output, identity=False)
 
 
+def flatten(tree: Mapping, prefix: str = "") -> dict[str, Any]:
+    """``{"numerics": {"alpha": 0}}`` -> ``{"numerics.alpha": 0}``: the dotted names of a nested
+    configuration (:func:`to_dict`, a run file's ``parameters``, a TOML table); lists stay values."""
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        dotted = f"{prefix}.{key}" if prefix else str(key)
+        if isinstance(value, Mapping):
+            flat.update(flatten(value, dotted))
+        else:
+            flat[dotted] = value
+    return flat
+
+
 def identity_dict(config: RunConfig) -> dict:
     """What defines the run: :func:`to_dict` without the output section, and without the fields
     marked :data:`OMITTED_AT_DEFAULT` that hold their default."""
@@ -406,6 +419,7 @@ __all__ = [
     "BACKENDS",
     "check_backend",
     "to_dict",
+    "flatten",
     "identity_dict",
     "canonical_json",
     "run_id",

@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from sphflow.diagnostics.classify import FLOW_CLASSES
 from sphflow.io import runfile as rf
 from sphflow.io.runfile import (
-    FLOW_CLASSES,
     REQUIRED_VARIABLES,
     SECTION_KINDS,
     SIDES,

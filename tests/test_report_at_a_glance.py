@@ -18,7 +18,7 @@ from sphflow.config import to_dict
 from sphflow.limit_curves import BendGeometry, default_curve_folder, load_curves
 from sphflow.report import build, cost_accuracy, profiles
 from sphflow.report.accuracy import study_accuracy
-from sphflow.report.collect import load_study
+from sphflow.report.collect import load_study_results
 from sphflow.report.figures import EXPERIMENT, REFERENCE_PAPER, SavedFigure, new_figure, plt
 from sphflow.report.onset_map import (BOUND_STYLE, achieved_inflow, boundary_table, onset_map_figure,
                                       plot_onset_map)
@@ -123,7 +123,7 @@ def _dp_study(tmp_path, attrs):
                                             (0.007, 0.08, 50.0))):
         rows.append(_row(f"d{k}", parameters(dp=dp), 1, 22.0, 0.1, "calibration", wobble=wobble, wall=wall,
                          attrs=attrs.get(round(dp * 1000, 1), {})))
-    return load_study(write_study(tmp_path / "dp", "dp", rows, ["numerics.dp"], parameters()))
+    return load_study_results(write_study(tmp_path / "dp", "dp", rows, ["numerics.dp"], parameters()))
 
 
 def test_the_reference_run_is_drawn_as_the_reference_and_particle_steps_come_first(tmp_path, monkeypatch):
@@ -169,7 +169,7 @@ def test_the_reference_run_is_drawn_as_the_reference_and_particle_steps_come_fir
 def test_in_the_alpha_study_the_reference_is_alpha_0_at_the_same_spacing(tmp_path):
     rows = [_row(f"a{k}", parameters(alpha=alpha, dp=0.0045), 1, 22.0, 0.1, "calibration", wobble=wobble)
             for k, (alpha, wobble) in enumerate(((0.1, 0.03), (0.0, 0.0), (0.2, 0.06)))]
-    study = load_study(write_study(tmp_path / "alpha", "alpha", rows, ["numerics.alpha"], parameters()))
+    study = load_study_results(write_study(tmp_path / "alpha", "alpha", rows, ["numerics.alpha"], parameters()))
     err = cost_accuracy.error_measure(study, study_accuracy(study))
     assert err.references == {"a1"} and err.reference_words == "α = 0 at the same spacing"
     assert "α = 0 at the same spacing" in err.description and "finest" not in err.description
@@ -185,7 +185,7 @@ def _alpha_study(tmp_path):
     rows = [_row(f"r{k}", parameters(alpha=alpha), 1, 22.0, 0.1, "calibration",
                  attrs={"classification_evidence": json.dumps(evidence)})
             for k, alpha in enumerate((0.2, 0.0, 0.1, 0.01))]
-    return load_study(write_study(tmp_path / "alpha", "alpha", rows, ["numerics.alpha"], parameters()))
+    return load_study_results(write_study(tmp_path / "alpha", "alpha", rows, ["numerics.alpha"], parameters()))
 
 
 def test_profile_panels_follow_the_swept_parameter_their_titles_fit_and_helical_panels_show_why(tmp_path,
@@ -243,7 +243,7 @@ def _planned_study(tmp_path):
 
 def test_a_study_with_missing_runs_says_so_at_the_top_of_its_sections(tmp_path, monkeypatch):
     spec_folder, folder, spec = _planned_study(tmp_path)
-    study = load_study(folder)
+    study = load_study_results(folder)
     done, total, missing = build.missing_runs(study, spec_folder)
     assert (done, total) == (3, 4) and len(missing) == 1
     assert missing[0].startswith("Δp0 = 3.5 mm") and spec.runs[0].run_id in missing[0] and "log" in missing[0]
@@ -260,7 +260,7 @@ def test_a_study_with_missing_runs_says_so_at_the_top_of_its_sections(tmp_path, 
 def test_a_folder_that_only_shares_the_name_of_a_study_file_is_not_measured_against_it(tmp_path):
     spec_folder, _, _ = _planned_study(tmp_path)
     rows = [_row("x0", parameters(dp=0.0045), 1, 22.0, 0.1, "c"), _row("x1", parameters(dp=0.006), 1, 22.0, 0.1, "c")]
-    other = load_study(write_study(tmp_path / "other" / "spacing", "spacing", rows, ["numerics.dp"], parameters()))
+    other = load_study_results(write_study(tmp_path / "other" / "spacing", "spacing", rows, ["numerics.dp"], parameters()))
     assert build.missing_runs(other, spec_folder) is None
 
 
@@ -296,7 +296,7 @@ def test_the_stability_baseline_is_the_studys_own_base_setting(tmp_path):
 def test_at_one_spacing_the_reference_is_the_studys_base_setting_not_the_first_run(tmp_path):
     rows = [_row(f"c{k}", parameters(courant=courant), 1, 22.0, 0.1, f"courant={courant}", wobble=wobble)
             for k, (courant, wobble) in enumerate(((0.5, 0.03), (0.3, 0.0), (0.7, 0.06)))]
-    study = load_study(write_study(tmp_path / "st", "st", rows, ["numerics.courant"], parameters(courant=0.3)))
+    study = load_study_results(write_study(tmp_path / "st", "st", rows, ["numerics.courant"], parameters(courant=0.3)))
     acc = study_accuracy(study)
     assert acc.reference_runs() == {"c1"} and acc.cv["c1"] == 0.0 and acc.cv["c0"] > 0
     assert "the study's base setting at the same spacing" in acc.caption() and "finest" not in acc.caption()

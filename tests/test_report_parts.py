@@ -10,7 +10,7 @@ import pytest
 
 from sphflow.report import cli
 from sphflow.report.accuracy import cv_rmse, cv_rmse_against, study_accuracy
-from sphflow.report.collect import ResultsError, find_study_folders, load_study
+from sphflow.report.collect import ResultsError, find_study_folders, load_study_results
 from sphflow.report.cost_accuracy import pareto_front
 from sphflow.report.figures import plt
 from sphflow.report.inflow import SnapshotError, load_snapshot, plot_inflow_snapshot
@@ -52,7 +52,7 @@ def test_cv_rmse_is_seed_equation_13():
 
 
 def test_finest_run_is_the_reference_without_measurement(tmp_path):
-    study = load_study(write_calibration_study(tmp_path / "cal"))
+    study = load_study_results(write_calibration_study(tmp_path / "cal"))
     acc = study_accuracy(study)
     assert acc.cv["cal00"] == 0.0 and acc.source["cal00"].startswith("reference run")
     assert acc.cv["cal03"] > acc.cv["cal02"] > acc.cv["cal01"] > 0  # coarser -> further from the finest
@@ -68,14 +68,14 @@ def test_an_alpha_study_at_one_spacing_is_measured_against_its_smallest_alpha(tm
     case = "calibration"
     rows = [_row(f"a{k}", parameters(alpha=alpha, dp=0.0045), 1, 22.0, 0.1, case, wobble=wobble)
             for k, (alpha, wobble) in enumerate(((0.0, 0.0), (0.1, 0.03), (0.2, 0.06)))]
-    study = load_study(write_study(tmp_path / "alpha", "alpha", rows, ["numerics.alpha"], parameters()))
+    study = load_study_results(write_study(tmp_path / "alpha", "alpha", rows, ["numerics.alpha"], parameters()))
     acc = study_accuracy(study)
     assert acc.cv["a0"] == 0.0 and acc.cv["a2"] > acc.cv["a1"] > 0
     assert "α = 0 at the same spacing (Δp0 = 4.5 mm, run a0)" in acc.caption()
     assert "finest" not in acc.caption()  # the runs do not differ in spacing
     assert acc.source["a1"] == "computed vs the α = 0 run" and acc.reference_runs() == {"a0"}
     single = [_row("s0", parameters(dp=0.0045), 1, 22.0, 0.1, case)]
-    acc = study_accuracy(load_study(write_study(tmp_path / "one", "one", single, ["numerics.dp"], parameters())))
+    acc = study_accuracy(load_study_results(write_study(tmp_path / "one", "one", single, ["numerics.dp"], parameters())))
     assert np.isnan(acc.cv["s0"]) and "a single run" in acc.reason["s0"]
 
 
@@ -86,7 +86,7 @@ def test_measurement_reference_is_named_and_used(tmp_path):
     case = "calibration"
     rows = [_row("m0", parameters(dp=0.0045), 1, 22.0, 0.1, case, cv=0.085, attrs=attrs),
             _row("m1", parameters(dp=0.006), 1, 25.0, 0.1, case, attrs=attrs)]
-    study = load_study(write_study(tmp_path / "meas", "meas", rows, ["numerics.dp"], parameters()))
+    study = load_study_results(write_study(tmp_path / "meas", "meas", rows, ["numerics.dp"], parameters()))
     acc = study_accuracy(study)
     assert acc.cv["m0"] == pytest.approx(0.085) and acc.source["m0"] == "stored"
     assert np.isfinite(acc.cv["m1"]) and acc.source["m1"] == "computed vs measured profile CSV"
@@ -105,7 +105,7 @@ def test_measurement_reference_is_named_and_used(tmp_path):
 def test_a_negative_loss_coefficient_is_called_a_numerical_error_in_the_table(tmp_path):
     case = "calibration"
     rows = [_row("n0", parameters(dp=0.0045), 1, 22.5, 0.12, case), _row("n1", parameters(dp=0.006), 1, 25.0, -0.3, case)]
-    study = load_study(write_study(tmp_path / "neg", "neg", rows, ["numerics.dp"], parameters()))
+    study = load_study_results(write_study(tmp_path / "neg", "neg", rows, ["numerics.dp"], parameters()))
     table = sensitivity_table(study, "numerics.dp", study_accuracy(study))
     flagged = [note for note in table.notes if "gained head" in note]
     assert len(flagged) == 1 and "n1" in flagged[0] and "n0" not in flagged[0]
@@ -184,7 +184,7 @@ def test_missing_or_empty_results_name_the_folder(tmp_path, capsys):
         find_study_folders(tmp_path / "empty")
     (tmp_path / "hollow" / "runs").mkdir(parents=True)
     with pytest.raises(ResultsError, match="hollow.*nothing to report"):
-        load_study(tmp_path / "hollow")
+        load_study_results(tmp_path / "hollow")
 
     parser = argparse.ArgumentParser(prog="sphflow")
     cli.add_subcommand(parser.add_subparsers(dest="command"))

@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from sphflow.io import aggregate_runs, build_run_dataset, run_file_status, write_run_file, write_study_file
-from sphflow.report.collect import load_study, run_file_problem
+from sphflow.io import (aggregate_runs, build_run_dataset, read_summary, run_file_status, write_run_file,
+                        write_study_file)
+from sphflow.report.collect import load_study_results
 
 D, R, THETA = 0.15, 0.45, 45.0
 BEND_THETA = np.linspace(5.0, 40.0, 8)
@@ -24,7 +25,7 @@ BEND_THETA = np.linspace(5.0, 40.0, 8)
 
 def parameters(alpha=0.0, dp=0.0045, shepard=35, h0_over_D=0.6, froude=2.28, courant=0.3, c0=30.0, dz=2.0):
     return {"schema_version": 1,
-            "scene": {"name": "pipe_bend", "D": D, "R": R, "Theta_deg": THETA, "h0_over_D": h0_over_D,
+            "scene": {"name": "pipe_bend", "diameter": D, "bend_radius": R, "deflection_deg": THETA, "h0_over_D": h0_over_D,
                       "froude": froude, "buffer_offset_dp": dz},
             "fluid": {"rho0": 1000.0, "gamma": 7.0, "sound_speed": c0, "gravity": 9.81},
             "numerics": {"dp": dp, "coef_h": 1.0, "alpha": alpha, "courant": courant, "shepard_every": shepard},
@@ -122,22 +123,22 @@ def write_snapshots(folder: Path) -> None:
 def test_synthetic_run_files_follow_the_schema(tmp_path):
     folder = write_calibration_study(tmp_path / "calibration")
     for path in sorted((folder / "runs").glob("*.nc")):
+        assert read_summary(path).complete
         with xr.open_dataset(path) as ds:
-            assert run_file_problem(ds) == ""
             assert set(ds["mean_surface_elevation"].dims) == {"section", "side"}
         assert run_file_status(path) == ("complete", "")
-    study = load_study(folder)
+    study = load_study_results(folder)
     assert len(study.table) == 7 and len(study.datasets) == 7
     assert study.swept == ["numerics.alpha", "numerics.dp"]
     assert study.table.loc["cal03", "numerics.dp"] == 0.007
     assert study.base["numerics.dp"] == 0.0045
     assert study.snapshots == []
     write_snapshots(folder / "runs")
-    assert [p.name for p in load_study(folder).snapshots] == ["inflow_snapshot_dz1.npz", "inflow_snapshot_dz2.npz"]
+    assert [p.name for p in load_study_results(folder).snapshots] == ["inflow_snapshot_dz1.npz", "inflow_snapshot_dz2.npz"]
 
 
 def test_a_failed_run_is_kept_with_its_reason(tmp_path):
-    study = load_study(write_onset_study(tmp_path / "onset"))
+    study = load_study_results(write_onset_study(tmp_path / "onset"))
     assert study.table.loc["ons06", "status"] == "failed"
     assert "worker died" in study.table.loc["ons06", "failure_reason"]
     assert np.isnan(study.table.loc["ons06", "flow_class"])

@@ -14,8 +14,9 @@ import math
 import pytest
 import xarray as xr
 
+from sphflow.diagnostics.classify import CHOKING, HELICAL, INCONCLUSIVE, NO_TURNING, UNSTABLE
 from sphflow.study import load_study, sweep
-from sphflow.study.onset import CHOKING, HELICAL, INCONCLUSIVE, NO_TURNING, UNSTABLE, OnsetSearch, OnsetSettings
+from sphflow.study.onset import OnsetSearch, OnsetSettings
 from sphflow.study.progress import Progress
 from test_study_fakes import fake_run, onset_froude
 from test_study_spec import HEAD, write_study

@@ -36,11 +36,31 @@ import numpy as np
 
 from .wave_angle import SHARE, crown_reach_share, first_bend_angle, wave_angles
 
-#: Flow classes; the index is the value stored in a run file's ``flow_class`` (the one definition).
+#: Flow classes; the index is the value stored in a run file's ``flow_class`` (its CF
+#: ``flag_values`` / ``flag_meanings``). This is the one definition of the vocabulary: the run
+#: and study files, the sweep, the onset search and the report import it from here.
 FLOW_CLASSES = ("no_turning", "helical", "choking", "unstable", "inconclusive")
 NO_TURNING, HELICAL, CHOKING, UNSTABLE, INCONCLUSIVE = range(5)
 #: Classes that answer the question a run asks (the others say why it could not).
 CONCLUSIVE_CLASSES = (NO_TURNING, HELICAL, CHOKING)
+#: Their names, for tables that hold names rather than codes.
+CONCLUSIVE_NAMES = tuple(FLOW_CLASSES[code] for code in CONCLUSIVE_CLASSES)
+#: What :func:`class_name` says for a value that is no flow class (NaN, None, a run without one).
+NO_RESULT = "no result"
+
+
+def class_name(value) -> str:
+    """The name of a flow-class code (0 -> "no_turning" ... 4 -> "inconclusive"); :data:`NO_RESULT`
+    for None, NaN, a non-integer or an integer outside the vocabulary."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return NO_RESULT
+    if not math.isfinite(number) or not number.is_integer() or not 0 <= int(number) < len(FLOW_CLASSES):
+        return NO_RESULT
+    return FLOW_CLASSES[int(number)]
+
+
 DECISIVE_MARGIN_SECTIONS = 2
 """Sections before the bend's last one that a helical wave must reach the crown at to be
 decisive without a steady window."""

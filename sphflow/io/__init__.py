@@ -5,14 +5,15 @@ the simulation reads these files alone.
 """
 
 from sphflow.io.runfile import (
-    FLOW_CLASSES,
     REQUIRED_VARIABLES,
     RUN_STATUSES,
     SECTION_KINDS,
     SIDES,
     atomic_write,
     build_run_dataset,
+    RunSummary,
     read_run_file,
+    read_summary,
     run_file_status,
     write_run_file,
 )
@@ -28,7 +29,6 @@ from sphflow.io.vtk import SnapshotSeries, write_vtu
 __all__ = [
     "SECTION_KINDS",
     "SIDES",
-    "FLOW_CLASSES",
     "REQUIRED_VARIABLES",
     "RUN_STATUSES",
     "atomic_write",
@@ -36,6 +36,8 @@ __all__ = [
     "write_run_file",
     "read_run_file",
     "run_file_status",
+    "RunSummary",
+    "read_summary",
     "aggregate_runs",
     "axis_name",
     "write_study_file",

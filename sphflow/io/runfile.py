@@ -21,6 +21,7 @@ import math
 import os
 import secrets
 import subprocess
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
@@ -29,7 +30,7 @@ import numpy as np
 import xarray as xr
 
 from sphflow import __version__ as _SPHFLOW_VERSION
-from sphflow.diagnostics.classify import FLOW_CLASSES
+from sphflow.diagnostics.classify import FLOW_CLASSES, UNSTABLE, class_name
 
 #: Kinds of cross-section, in the order they appear along the pipe.
 SECTION_KINDS = ("gauge", "upstream", "bend", "downstream")
@@ -559,21 +560,124 @@ def run_file_status(path: str | os.PathLike) -> tuple[str, str]:
         return "corrupt", f"{path} cannot be read: {type(exc).__name__}: {exc}"
 
 
-def read_gauge_met(path: str | os.PathLike) -> bool:
-    """Whether a conduit run's achieved gauge depth met its tolerance (``gauge_met`` = 1).
+#: Cost attributes of a run (:data:`REQUIRED_ATTRS`, plus the rate), as its summary holds them.
+COST_ATTRS = ("wall_time_s", "steps", "particles", "particle_steps", "particle_steps_per_second",
+              "simulated_time_s")
+#: Provenance attributes a summary carries: the schema's, and the optional ``reference`` (the
+#: measured profile a run was compared with) and ``reference_profile`` (its file).
+PROVENANCE_ATTRS = ("title", "date_created", "sphflow_version", "numba_version", "numpy_version",
+                    "xarray_version", "git_commit", "reference", "reference_profile")
 
-    A file written before ``gauge_met`` existed counts as having met it (it cannot say); a
-    file that holds it as NaN (no steady gauge depth) has not shown that it did.
+
+@dataclass(frozen=True)
+class RunSummary:
+    """What one run file says about its run, without its arrays (:func:`read_summary`).
+
+    Everything a reader of run files needs but the report's profiles: the sweep's decision
+    whether to run it again, the study file's row, the report's tables. Units are the file's:
+    SI, angles (``beta``, ``beta_crown``, ``beta_invert``) in degrees.
     """
+
+    path: Path
+    run_id: str
+    """The ``run_id`` attribute (the config identity, sphflow.config.run_id); the file's stem
+    when the attribute is missing."""
+    run_kind: str
+    """:data:`CONDUIT` or :data:`INFLOW_2D` (:func:`run_kind`)."""
+    complete: bool
+    """The schema's rule (:func:`run_file_status`): the kind's required variables are there and
+    readable and ``status == "complete"``. Only complete files are final."""
+    problem: str
+    """Why the file is not complete ('' when it is), in the words of :func:`run_file_status`."""
+    status: str
+    """The ``status`` attribute ("complete" or "failed"; '' when missing)."""
+    failure_reason: str
+    """Why the run failed or was classified unstable ('' when none)."""
+    parameters: dict
+    """The resolved configuration the run was made with (sphflow.config.to_dict), nested."""
+    results: dict
+    """The scalar results of its kind: for a conduit run every name of :data:`RESULTS`
+    (``flow_class`` an int, the others floats; NaN for a name the file predates, which
+    :attr:`absent` lists); for another kind its scalar variables."""
+    costs: dict
+    """:data:`COST_ATTRS` (NaN when missing)."""
+    provenance: dict
+    """:data:`PROVENANCE_ATTRS` (strings, '' when missing)."""
+    absent: tuple[str, ...] = field(default=())
+    """Results of its kind that the file does not hold (written before they existed)."""
+
+    @property
+    def flow_class(self) -> int | None:
+        """The flow class code (sphflow.diagnostics.classify); a 2D inflow test has none and
+        counts as unstable when it failed numerically, else None."""
+        if self.run_kind == INFLOW_2D:
+            return UNSTABLE if self.results.get("numerically_failed") else None
+        value = self.results.get("flow_class")
+        return int(value) if class_name(value) in FLOW_CLASSES else None
+
+    @property
+    def gauge_met(self) -> bool:
+        """Whether a conduit run's achieved gauge depth met its tolerance (``gauge_met`` = 1). A
+        file written before ``gauge_met`` existed counts as having met it (it cannot say); one
+        that holds NaN (no steady gauge depth) has not shown that it did."""
+        return "gauge_met" in self.absent or self.results.get("gauge_met") == 1.0
+
+
+def read_summary(path: str | os.PathLike) -> RunSummary:
+    """The :class:`RunSummary` of the run file at ``path``; reads scalars and attributes only.
+
+    Raises ``FileNotFoundError`` for a missing file and ``OSError`` for one that does not open
+    as netCDF4; a file that opens but is incomplete (status "failed", a required variable
+    missing) is summarised with ``complete = False`` and its ``problem``. An unreadable
+    ``parameters`` attribute raises ``ValueError``: without it nothing says what the run was.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no run file at {path}")
+    with netCDF4.Dataset(path, "r") as nc:
+        nc.set_auto_mask(False)  # a NaN is the fill value: masked, it would read as 0
+        state, problem = _completeness(nc, path)
+        attrs = {name: nc.getncattr(name) for name in nc.ncattrs()}
+        kind = run_kind(attrs)
+        names = RESULTS if kind == CONDUIT else [name for name, var in nc.variables.items() if var.ndim == 0]
+        results, absent = {}, []
+        for name in names:
+            if name in nc.variables and nc.variables[name].ndim == 0:
+                value = nc.variables[name][...].item()
+                results[name] = int(value) if name == "flow_class" else value
+            else:
+                results[name] = math.nan
+                absent.append(name)
     try:
-        with netCDF4.Dataset(path, "r") as nc:
-            if "gauge_met" not in nc.variables:
-                return True
-            nc.set_auto_mask(False)  # a NaN is the fill value: masked, it would read as 0
-            value = float(nc.variables["gauge_met"][...].item())
-    except (OSError, KeyError, ValueError, TypeError):
+        parameters = json.loads(attrs.get("parameters", "{}") or "{}")
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: its parameters attribute is not valid JSON: {exc}") from None
+    if not isinstance(parameters, dict):
+        raise ValueError(f"{path}: its parameters attribute is not a JSON object")
+    costs = {name: _number(attrs.get(name)) for name in COST_ATTRS}
+    provenance = {name: str(attrs.get(name, "")) for name in PROVENANCE_ATTRS}
+    return RunSummary(path=path, run_id=str(attrs.get("run_id", path.stem)), run_kind=kind,
+                      complete=state == "complete", problem=problem, status=str(attrs.get("status", "")),
+                      failure_reason=str(attrs.get("failure_reason", "")), parameters=parameters,
+                      results=results, costs=costs, provenance=provenance, absent=tuple(absent))
+
+
+def _number(value) -> float:
+    """An attribute as a number; NaN when missing or not numeric."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return value
+    return math.nan
+
+
+def read_gauge_met(path: str | os.PathLike) -> bool:
+    """:attr:`RunSummary.gauge_met` of the file at ``path``; a file that cannot be read counts
+    as having met it (it cannot say otherwise)."""
+    try:
+        return read_summary(path).gauge_met
+    except (OSError, ValueError):
         return True
-    return value == 1.0
 
 
 def _inspect(path: Path) -> tuple[str, str]:
@@ -582,29 +686,33 @@ def _inspect(path: Path) -> tuple[str, str]:
     except Exception as exc:
         return "corrupt", f"{path} does not open as netCDF4: {exc}"
     try:
-        kind = run_kind({name: nc.getncattr(name) for name in nc.ncattrs()})
-        if kind not in REQUIRED_BY_KIND:
-            return "corrupt", f"{path} has run_kind {kind!r}, not one of {list(REQUIRED_BY_KIND)}"
-        required = REQUIRED_BY_KIND[kind]
-        missing = [name for name in required if name not in nc.variables]
-        if missing:
-            return "corrupt", f"{path} lacks required variable(s) {missing}"
-        for name in required:
-            nc.variables[name][...]  # reading proves the data chunks are intact
-        status = nc.getncattr("status") if "status" in nc.ncattrs() else None
-        if status != "complete":
-            reason = nc.getncattr("failure_reason") if "failure_reason" in nc.ncattrs() else ""
-            detail = f": {reason}" if reason else ""
-            return "corrupt", f"{path} has status {status!r}, not 'complete'{detail}"
-        return "complete", ""
+        return _completeness(nc, path)
     finally:
         nc.close()
+
+
+def _completeness(nc: netCDF4.Dataset, path: Path) -> tuple[str, str]:
+    """("complete", "") or ("corrupt", why) for an open run file (the rule of :func:`run_file_status`)."""
+    kind = run_kind({name: nc.getncattr(name) for name in nc.ncattrs()})
+    if kind not in REQUIRED_BY_KIND:
+        return "corrupt", f"{path} has run_kind {kind!r}, not one of {list(REQUIRED_BY_KIND)}"
+    required = REQUIRED_BY_KIND[kind]
+    missing = [name for name in required if name not in nc.variables]
+    if missing:
+        return "corrupt", f"{path} lacks required variable(s) {missing}"
+    for name in required:
+        nc.variables[name][...]  # reading proves the data chunks are intact
+    status = nc.getncattr("status") if "status" in nc.ncattrs() else None
+    if status != "complete":
+        reason = nc.getncattr("failure_reason") if "failure_reason" in nc.ncattrs() else ""
+        detail = f": {reason}" if reason else ""
+        return "corrupt", f"{path} has status {status!r}, not 'complete'{detail}"
+    return "complete", ""
 
 
 __all__ = [
     "SECTION_KINDS",
     "SIDES",
-    "FLOW_CLASSES",
     "REQUIRED_VARIABLES",
     "CONDUIT",
     "INFLOW_2D",
@@ -631,5 +739,9 @@ __all__ = [
     "read_netcdf_loaded",
     "read_run_file",
     "run_file_status",
+    "COST_ATTRS",
+    "PROVENANCE_ATTRS",
+    "RunSummary",
+    "read_summary",
     "read_gauge_met",
 ]

@@ -18,40 +18,48 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-import netCDF4
 import numpy as np
 import xarray as xr
 
 from sphflow import __version__ as _SPHFLOW_VERSION
+from sphflow.config import flatten
 from sphflow.io.inflow_runfile import INFLOW_RESULTS
 from sphflow.io.runfile import (
     CONDUIT,
     CONVENTIONS,
     FLOAT_RESULTS,
     INFLOW_2D,
+    PROVENANCE_ATTRS,
     RESULTS,
+    RunSummary,
     _utc_now,
     flow_class_attrs,
     read_netcdf_loaded,
-    run_file_status,
-    run_kind,
+    read_summary,
     write_netcdf_atomic,
 )
 
 #: Scalar results gathered per run kind (sphflow.io.runfile.REQUIRED_BY_KIND).
 RESULTS_BY_KIND = {CONDUIT: RESULTS, INFLOW_2D: INFLOW_RESULTS}
 
-#: Run attributes copied into the study file, with (units, long_name).
+#: Run attributes copied into the study file, with (units, long_name); the integer ones are int64.
 RUN_COSTS: dict[str, tuple[str, str]] = {
     "wall_time_s": ("s", "wall-clock time of the run"),
+    "steps": ("1", "time steps of the run"),
     "particles": ("1", "number of particles of the run"),
     "particle_steps": ("1", "particles x time steps of the run"),
+    "particle_steps_per_second": ("s-1", "particle_steps / wall_time_s"),
+    "simulated_time_s": ("s", "simulated time the run reached"),
 }
-#: String variables per run, with their long_name.
+INT_COSTS = ("steps", "particles", "particle_steps")
+#: String variables per run, with their long_name: the run's labels, its whole configuration
+#: (so that a reader needs no run file for a parameter) and its provenance.
 RUN_LABELS: dict[str, str] = {
     "status": "status of the run file",
     "failure_reason": "why the run failed or was classified unstable (empty when none)",
     "case": "label of the run in figures and tables",
+    "parameters": "the run's resolved configuration as JSON (its run file's parameters attribute)",
+    **{name: f"the run file's {name} attribute (empty when it has none)" for name in PROVENANCE_ATTRS},
 }
 
 
@@ -91,65 +99,56 @@ def aggregate_runs(run_paths: Iterable[str | os.PathLike], *, study_name: str, a
                           case_labels=dict(case_labels or {}), base_parameters=base_parameters)
 
 
+def varying_parameters(parameters: Iterable[Mapping], first: Iterable[str] = ()) -> list[str]:
+    """The axes of runs with these (nested) parameters: the dotted names in ``first`` that every
+    run has, then every other parameter that all runs have and that differs between them
+    (``schema_version`` never). Only parameters every run has can be coordinates (a run lacking
+    one would be dropped), so one that exists in some scenes only is left to ``scene.name``."""
+    flats = [flatten(p) for p in parameters]
+    axes = [a for a in first if all(a in f for f in flats)]
+    common = set.intersection(*(set(f) for f in flats)) if flats else set()
+    for key in sorted(common - set(axes) - {"schema_version"}):
+        if len({repr(f[key]) for f in flats}) > 1:
+            axes.append(key)
+    return axes
+
+
 def _read_rows(run_paths) -> tuple[list[dict], list[tuple[str, str]]]:
     rows, skipped, seen = [], [], {}
     for path in run_paths:
         path = Path(path)
-        state, reason = run_file_status(path)
-        if state != "complete":
-            skipped.append((str(path), f"{state}: {reason}"))
-            continue
         try:
-            row = _read_row(path)
+            summary = read_summary(path)
         except Exception as exc:  # a bad file must never stop the aggregation
-            skipped.append((str(path), f"unreadable: {type(exc).__name__}: {exc}"))
+            state = "missing" if isinstance(exc, FileNotFoundError) else "unreadable"
+            skipped.append((str(path), f"{state}: {type(exc).__name__}: {exc}"))
             continue
-        if row["run_id"] in seen:
-            skipped.append((str(path), f"duplicate of run {row['run_id']} in {seen[row['run_id']]}"))
+        if not summary.complete:
+            skipped.append((str(path), f"corrupt: {summary.problem}"))
             continue
-        seen[row["run_id"]] = str(path)
-        rows.append(row)
+        problem = _row_problem(summary)
+        if problem:
+            skipped.append((str(path), f"unreadable: {problem}"))
+            continue
+        if summary.run_id in seen:
+            skipped.append((str(path), f"duplicate of run {summary.run_id} in {seen[summary.run_id]}"))
+            continue
+        seen[summary.run_id] = str(path)
+        rows.append({"summary": summary, "run_id": summary.run_id, "run_kind": summary.run_kind,
+                     "path": str(path), "flat": flatten(summary.parameters)})
     return rows, skipped
 
 
-def _read_row(path: Path) -> dict:
-    """The scalars and attributes of one run; netCDF4 directly, since no array is needed."""
-    with netCDF4.Dataset(path, "r") as nc:
-        nc.set_auto_mask(False)
-        attrs = {name: nc.getncattr(name) for name in nc.ncattrs()}
-        kind = run_kind(attrs)
-        results = {name: nc.variables[name][...].item() if name in nc.variables else math.nan
-                   for name in RESULTS_BY_KIND[kind]}
-    parameters = json.loads(attrs.get("parameters", "{}"))
-    if not isinstance(parameters, dict):
-        raise ValueError("its parameters attribute is not a JSON object")
-    missing = [name for name in ("run_id", *RUN_COSTS) if name not in attrs]
-    if missing:
-        raise ValueError(f"it lacks attribute(s) {missing}")
-    return {
-        "path": str(path),
-        "run_id": str(attrs["run_id"]),
-        "run_kind": kind,
-        "parameters": parameters,
-        "results": results,
-        "wall_time_s": float(attrs["wall_time_s"]),
-        "particles": int(attrs["particles"]),
-        "particle_steps": int(attrs["particle_steps"]),
-        "status": str(attrs.get("status", "")),
-        "failure_reason": str(attrs.get("failure_reason", "")),
-    }
+def _row_problem(summary: RunSummary) -> str:
+    """Why a complete file cannot be a row ('' when it can): its kind, or a missing cost attribute."""
+    if summary.run_kind not in RESULTS_BY_KIND:
+        return f"its run_kind {summary.run_kind!r} has no study-file layout"
+    missing = [name for name in RUN_COSTS if not math.isfinite(summary.costs[name])
+               and (name in INT_COSTS or name == "wall_time_s")]
+    return f"it lacks attribute(s) {missing}" if missing else ""
 
 
 _MISSING = object()
-
-
-def _lookup(parameters: Mapping, dotted: str):
-    node: Any = parameters
-    for key in dotted.split("."):
-        if not isinstance(node, Mapping) or key not in node:
-            return _MISSING
-        node = node[key]
-    return node
 
 
 def _attach_axes(rows: list[dict], axes: list[str], skipped: list) -> list[dict]:
@@ -157,7 +156,7 @@ def _attach_axes(rows: list[dict], axes: list[str], skipped: list) -> list[dict]
     found = defaultdict(int)
     kept = []
     for row in rows:
-        values = [_lookup(row["parameters"], axis) for axis in axes]
+        values = [row["flat"].get(axis, _MISSING) for axis in axes]
         for axis, value in zip(axes, values):
             found[axis] += value is not _MISSING
         absent = [axis for axis, value in zip(axes, values) if value is _MISSING]
@@ -168,7 +167,7 @@ def _attach_axes(rows: list[dict], axes: list[str], skipped: list) -> list[dict]
         kept.append(row)
     never = [axis for axis in axes if rows and found[axis] == 0]
     if never:
-        known = sorted(_dotted_keys(rows[0]["parameters"]))
+        known = sorted(rows[0]["flat"])
         raise ValueError(f"aggregate_runs: no run has parameter(s) {never}; known: {known}")
     return kept
 
@@ -187,15 +186,6 @@ def _sort_key(value):
     if isinstance(value, (int, float, np.integer, np.floating)):
         return (0, float(value), "")
     return (1, 0.0, str(value))
-
-
-def _dotted_keys(node: Mapping, prefix: str = ""):
-    for key, value in node.items():
-        path = f"{prefix}{key}"
-        if isinstance(value, Mapping):
-            yield from _dotted_keys(value, f"{path}.")
-        else:
-            yield path
 
 
 def _axis_array(values: list) -> np.ndarray:
@@ -228,17 +218,17 @@ def _strings(values: list[str]) -> np.ndarray:
 def _result_vars(rows, kind: str) -> dict:
     """The kind's scalar results along ``run``: flags as int8, the rest float64."""
     if kind == CONDUIT:
-        data_vars = {"flow_class": ("run", np.array([r["results"]["flow_class"] for r in rows], dtype=np.int8),
+        data_vars = {"flow_class": ("run", np.array([r["summary"].results["flow_class"] for r in rows], dtype=np.int8),
                                     flow_class_attrs())}
         names = FLOAT_RESULTS
     else:
-        data_vars = {"numerically_failed": ("run", np.array([r["results"]["numerically_failed"] for r in rows],
+        data_vars = {"numerically_failed": ("run", np.array([r["summary"].results["numerically_failed"] for r in rows],
                                                             dtype=np.int8),
                                             {"units": "1", "long_name": INFLOW_RESULTS["numerically_failed"][1]})}
         names = [name for name in INFLOW_RESULTS if name != "numerically_failed"]
     for name in names:
         units, long_name = RESULTS_BY_KIND[kind][name]
-        data_vars[name] = ("run", np.array([r["results"][name] for r in rows], dtype=np.float64),
+        data_vars[name] = ("run", np.array([r["summary"].results[name] for r in rows], dtype=np.float64),
                            {"units": units, "long_name": long_name})
     return data_vars
 
@@ -246,12 +236,15 @@ def _result_vars(rows, kind: str) -> dict:
 def _study_dataset(rows, skipped, *, study_name, axes, kind, case_labels, base_parameters) -> xr.Dataset:
     data_vars = _result_vars(rows, kind)
     for name, (units, long_name) in RUN_COSTS.items():
-        dtype = np.float64 if name == "wall_time_s" else np.int64
-        data_vars[name] = ("run", np.array([r[name] for r in rows], dtype=dtype),
+        dtype = np.int64 if name in INT_COSTS else np.float64
+        data_vars[name] = ("run", np.array([r["summary"].costs[name] for r in rows], dtype=dtype),
                            {"units": units, "long_name": long_name})
     labels = [case_labels.get(r["run_id"], _default_label(axes, r["axes"])) for r in rows]
-    columns = {"status": [r["status"] for r in rows], "failure_reason": [r["failure_reason"] for r in rows],
-               "case": labels}
+    columns = {"status": [r["summary"].status for r in rows],
+               "failure_reason": [r["summary"].failure_reason for r in rows], "case": labels,
+               "parameters": [json.dumps(r["summary"].parameters, sort_keys=True, separators=(",", ":"))
+                              for r in rows]}
+    columns.update({name: [r["summary"].provenance[name] for r in rows] for name in PROVENANCE_ATTRS})
     for name, long_name in RUN_LABELS.items():
         data_vars[name] = ("run", _strings(columns[name]), {"units": "1", "long_name": long_name})
     coords = {"run_id": ("run", _strings([r["run_id"] for r in rows]),
@@ -338,6 +331,7 @@ __all__ = [
     "RUN_COSTS",
     "RUN_LABELS",
     "axis_name",
+    "varying_parameters",
     "aggregate_runs",
     "write_study_file",
     "read_study_file",

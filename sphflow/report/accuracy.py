@@ -37,8 +37,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from ..diagnostics.classify import UNSTABLE
 from ..diagnostics.loss import cv_rmse, profile_cv_rmse
-from .collect import Study
+from .collect import StudyResults
 from .profiles import bend_profile, read_reference_profile, reference_profile_path
 
 
@@ -86,7 +87,7 @@ def _says_measurement(value) -> bool:
 def finest_run(group: pd.DataFrame, datasets: dict, base: dict | None = None) -> str | None:
     """run_id of the finest complete run with a profile (smallest dp, then smallest alpha, then the
     one that differs from ``base``, the study's own base setting, in the fewest parameters)."""
-    cand = group[(group["status"] == "complete") & (group["flow_class"] != 3) & group["run_id"].isin(list(datasets))]
+    cand = group[(group["status"] == "complete") & (group["flow_class"] != UNSTABLE) & group["run_id"].isin(list(datasets))]
     if "numerics.dp" not in cand or cand.empty:
         return None
     keep = [rid for rid in cand["run_id"] if np.isfinite(bend_profile(datasets[rid], "inner")[1]).any()]
@@ -111,16 +112,16 @@ def _off_base(row: dict, base: dict) -> int:
     return off
 
 
-def study_accuracy(study: Study) -> Accuracy:
+def study_accuracy(study: StudyResults) -> Accuracy:
     """CV(RMSE) for every run of ``study`` following the module's reference rules."""
     table = study.table
     cv = table["cv_rmse"].astype(float).copy()
     source = pd.Series(np.where(np.isfinite(cv), "stored", ""), index=table.index, dtype=object)
     reason = pd.Series("", index=table.index, dtype=object)
-    unstable = table["flow_class"] == 3
+    unstable = table["flow_class"] == UNSTABLE
     cv[unstable] = math.nan  # an unstable run's profile says nothing about accuracy
     source[unstable] = ""
-    reason[unstable] = "unstable run (flow class 3): its profile is not used"
+    reason[unstable] = f"unstable run (flow class {UNSTABLE}): its profile is not used"
     acc = Accuracy(cv=cv, source=source, reason=reason)
     for case, group in table.groupby("flow_case", sort=False):
         if group["reference"].map(_says_measurement).any():
@@ -141,7 +142,7 @@ def study_accuracy(study: Study) -> Accuracy:
     return acc
 
 
-def _fill_from_measurement(study: Study, group: pd.DataFrame, acc: Accuracy) -> None:
+def _fill_from_measurement(study: StudyResults, group: pd.DataFrame, acc: Accuracy) -> None:
     for rid in group.index:
         if np.isfinite(acc.cv[rid]) or acc.reason[rid]:
             continue
@@ -162,7 +163,7 @@ def _fill_from_measurement(study: Study, group: pd.DataFrame, acc: Accuracy) -> 
         acc.source[rid] = "computed vs measured profile CSV" if np.isfinite(value) else ""
 
 
-def _fill_from_finest(study: Study, case: str, group: pd.DataFrame, acc: Accuracy) -> None:
+def _fill_from_finest(study: StudyResults, case: str, group: pd.DataFrame, acc: Accuracy) -> None:
     swept_base = {p: study.base[p] for p in study.swept if p in study.base}
     ref_id = finest_run(group, study.datasets, swept_base)
     complete = group[group["status"] == "complete"]

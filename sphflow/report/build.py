@@ -23,12 +23,12 @@ import numpy as np
 import pandas as pd
 
 from .. import __version__
+from ..diagnostics.classify import FLOW_CLASSES, HELICAL, NO_RESULT, class_name
 from ..io.inflow_runfile import snapshots_of
 from ..io.runfile import CONDUIT, INFLOW_2D
 from ..limit_curves import BendGeometry, CurveFileError, default_curve_folder, load_curve
 from . import accuracy, cost_accuracy, inflow, onset_map, profiles, provenance, sensitivity, stability, wave_angle
-from .collect import (FROUDE_KEYS, H0_KEYS, Study, all_runs, bend_geometry_of, first_present, flow_class_name,
-                      load_results)
+from .collect import StudyResults, all_runs, bend_geometry_of, load_results
 from .figures import MEASURED_BETA_DEG, REFERENCE_PAPER, is_calibration_case, slug
 from .html import FigureBlock, Heading, Paragraph, Section, TableBlock, render_html
 from .tables import MISSING, Table, write_table
@@ -56,14 +56,29 @@ def _num(value, spec: str = "g", missing: str = MISSING) -> str:
     return format(v, spec) if math.isfinite(v) else missing
 
 
-def _prepare(studies: list[Study]) -> pd.DataFrame:
+def _prepare(studies: list[StudyResults]) -> pd.DataFrame:
     """All runs with the onset-map columns h0_over_D, fr0 and flow_class_name added."""
     runs = all_runs(studies)
-    runs["h0_over_D"] = [float(first_present(r, H0_KEYS)) for r in runs.to_dict("records")]
-    runs["fr0"] = [float(first_present(r, FROUDE_KEYS)) for r in runs.to_dict("records")]
-    runs["flow_class_name"] = [flow_class_name(v) if s == "complete" else "no result"
+    runs["h0_over_D"] = _column(runs, "scene.h0_over_D")
+    runs["fr0"] = _column(runs, "scene.froude")
+    runs["flow_class_name"] = [class_name(v) if s == "complete" else NO_RESULT
                                for v, s in zip(runs["flow_class"], runs["status"])]
     return onset_map.achieved_inflow(runs)
+
+
+def _number(value) -> float:
+    """A row's value as a float; NaN when missing or not a number."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _column(runs: pd.DataFrame, name: str) -> pd.Series:
+    """A parameter column as floats (NaN for runs whose scene has no such parameter)."""
+    if name not in runs:
+        return pd.Series(math.nan, index=runs.index, dtype=float)
+    return pd.to_numeric(runs[name], errors="coerce").astype(float)
 
 
 def _geometries(rows: pd.DataFrame) -> list[BendGeometry]:
@@ -80,7 +95,7 @@ def default_study_folder() -> Path:
     return Path(__file__).resolve().parents[2] / "studies"
 
 
-def missing_runs(study: Study, study_folder: Path | None = None) -> tuple[int, int, list[str]] | None:
+def missing_runs(study: StudyResults, study_folder: Path | None = None) -> tuple[int, int, list[str]] | None:
     """(complete, planned, what is missing) for a study whose file lists its runs, else None.
 
     The study's file is ``<study_folder>/<name>.toml`` (default: the repository's ``studies``)
@@ -134,7 +149,7 @@ def missing_runs(study: Study, study_folder: Path | None = None) -> tuple[int, i
     return total - len(planned), total, texts
 
 
-def _progress_notice(study: Study, repeat: bool = True) -> Paragraph | None:
+def _progress_notice(study: StudyResults, repeat: bool = True) -> Paragraph | None:
     """'3 of 4 runs complete; missing: Δp0 = 3.5 mm ...' for a study with missing runs, at the top
     of each section it appears in. The Summary's is the warning (class "warn"); the repeats are
     drawn the same way (class "warn repeat") but are not warnings again."""
@@ -149,7 +164,7 @@ def _progress_notice(study: Study, repeat: bool = True) -> Paragraph | None:
 # --------------------------------------------------------------------------- sections
 
 
-def _summary(studies: list[Study], runs: pd.DataFrame | None, tests: list[Study]) -> Section:
+def _summary(studies: list[StudyResults], runs: pd.DataFrame | None, tests: list[StudyResults]) -> Section:
     sec = Section("Summary")
     for s in tests:
         complete = int((s.table["status"] == "complete").sum())
@@ -166,7 +181,7 @@ def _summary(studies: list[Study], runs: pd.DataFrame | None, tests: list[Study]
     for s in studies:
         t = s.table
         complete = int((t["status"] == "complete").sum())
-        classes = t.loc[t["status"] == "complete", "flow_class"].map(flow_class_name).value_counts()
+        classes = t.loc[t["status"] == "complete", "flow_class"].map(class_name).value_counts()
         cls_text = ", ".join(f"{n} {name}" for name, n in classes.items()) or "no complete run"
         swept = ", ".join(s.swept) or "nothing (a single setting)"
         bad = (f"; {len(s.unreadable)} unreadable file(s) in runs/ are not counted (see below)"
@@ -196,7 +211,7 @@ def _load_curves(folder: Path) -> tuple[list, list[str]]:
     return curves, problems
 
 
-def _onset(studies: list[Study], runs: pd.DataFrame, curves, curve_problems, out: _Output) -> Section:
+def _onset(studies: list[StudyResults], runs: pd.DataFrame, curves, curve_problems, out: _Output) -> Section:
     sec = Section("Helical-onset map")
     onset_studies = [s.name for s in studies if {"scene.h0_over_D", "scene.froude"} & set(s.swept)]
     rows = runs[runs["study"].isin(onset_studies)] if onset_studies else runs
@@ -231,7 +246,7 @@ def _onset(studies: list[Study], runs: pd.DataFrame, curves, curve_problems, out
     return sec
 
 
-def _sensitivity(studies: list[Study], accs: dict, out: _Output) -> Section:
+def _sensitivity(studies: list[StudyResults], accs: dict, out: _Output) -> Section:
     sec = Section("Sensitivity to α and Δp0")
     sec.blocks.append(Paragraph("As the reference paper's Tables 1-2 and Figs 9-12: one parameter varied, the others "
                                 "at the study's base value. The reference profile of CV(RMSE) is named in each "
@@ -254,7 +269,7 @@ def _sensitivity(studies: list[Study], accs: dict, out: _Output) -> Section:
     return sec
 
 
-def _cost(studies: list[Study], accs: dict, out: _Output) -> Section:
+def _cost(studies: list[StudyResults], accs: dict, out: _Output) -> Section:
     sec = Section("Speed vs accuracy")
     drawn = False
     for s in studies:
@@ -278,7 +293,7 @@ def _cost(studies: list[Study], accs: dict, out: _Output) -> Section:
     return sec
 
 
-def _stability(runs: pd.DataFrame, out: _Output, studies: list[Study] | None = None) -> Section:
+def _stability(runs: pd.DataFrame, out: _Output, studies: list[StudyResults] | None = None) -> Section:
     sec = Section("Stability map")
     base = stability.base_setting([s.base for s in studies or [] if s.base])  # the studies' own base setting
     sec.blocks.append(FigureBlock(stability.stability_figure(runs, out.figures, base)))
@@ -286,7 +301,7 @@ def _stability(runs: pd.DataFrame, out: _Output, studies: list[Study] | None = N
     return sec
 
 
-def _profile_order(study: Study, rids: list[str]) -> list[str]:
+def _profile_order(study: StudyResults, rids: list[str]) -> list[str]:
     """Run ids ordered by the swept parameters, in the study's order of them: ascending, except
     Δp0 descending (coarse to fine, as the reference paper's Fig. 8); then by run id."""
     def key(rid):
@@ -303,7 +318,7 @@ def _profile_order(study: Study, rids: list[str]) -> list[str]:
     return sorted(rids, key=key)
 
 
-def _panel_title(study: Study, row: dict, fixed: set[str]) -> str:
+def _panel_title(study: StudyResults, row: dict, fixed: set[str]) -> str:
     """What tells the panel apart (its swept values, or its case), the achieved inflow where the
     run missed the asked one by more than the gauge tolerance, then its class and run id."""
     varying = [p for p in study.swept if p not in fixed]
@@ -312,23 +327,23 @@ def _panel_title(study: Study, row: dict, fixed: set[str]) -> str:
         parts = [str(row.get("case"))]
     first = ", ".join(parts)
     achieved = _missed_gauge(row)
-    return first + (f"\n{achieved}" if achieved else "") + f"\n{flow_class_name(row.get('flow_class'))} · " \
+    return first + (f"\n{achieved}" if achieved else "") + f"\n{class_name(row.get('flow_class'))} · " \
         f"{row.get('run_id')}"
 
 
 def _missed_gauge(row: dict) -> str:
     """'gauge: h0/D = 0.51, Fr0 = 2.27' for a run whose gauge depth missed h0 by more than the
     gauge tolerance ('' otherwise, or when the run measured none)."""
-    frame = onset_map.achieved_inflow(pd.DataFrame([{**row, "flow_class_name": flow_class_name(row.get("flow_class")),
-                                                      "h0_over_D": float(first_present(row, H0_KEYS)),
-                                                      "fr0": float(first_present(row, FROUDE_KEYS))}]))
+    frame = onset_map.achieved_inflow(pd.DataFrame([{**row, "flow_class_name": class_name(row.get("flow_class")),
+                                                      "h0_over_D": _number(row.get("scene.h0_over_D")),
+                                                      "fr0": _number(row.get("scene.froude"))}]))
     rec = frame.iloc[0]
     if not bool(rec["gauge_known"]) or bool(rec["gauge_met"]):
         return ""
     return f"gauge missed: h0/D = {rec['h0_over_D']:.2f}, Fr0 = {rec['fr0']:.2f}"
 
 
-def _shared_text(study: Study, rids: list[str]) -> tuple[str, set[str]]:
+def _shared_text(study: StudyResults, rids: list[str]) -> tuple[str, set[str]]:
     """The parameters all panels of a figure share (numerics, the flow case), for its title."""
     rows = study.table.loc[rids]
     fixed, parts = set(), []
@@ -375,7 +390,7 @@ def _helical_reason(ds) -> str:
         return ""
 
 
-def _profiles(studies: list[Study], out: _Output) -> Section:
+def _profiles(studies: list[StudyResults], out: _Output) -> Section:
     sec = Section("Surface profiles along the bend")
     sec.blocks.append(Paragraph("As the reference paper's Fig. 8: steady-window mean surface elevation above the "
                                 "invert at the inner and outer wall of each bend section vs θ; the measured "
@@ -414,7 +429,7 @@ def _profiles(studies: list[Study], out: _Output) -> Section:
                 item = {"ds": ds, "title": _panel_title(s, row, fixed), "beta": float(angles.at[rid, "beta_invert"]),
                         "beta_crown": float(angles.at[rid, "beta_crown"])}
                 recomputed |= bool(angles.at[rid, "crown_recomputed"])
-                if flow_class_name(row.get("flow_class")) == "helical":
+                if class_name(row.get("flow_class")) == FLOW_CLASSES[HELICAL]:
                     item["crown_share"] = _crown_share(ds)
                     why = _helical_reason(ds)
                     if why:
@@ -453,7 +468,7 @@ def _profiles(studies: list[Study], out: _Output) -> Section:
 CROSS_SECTIONS_PER_STUDY = 4
 
 
-def _wave_angle(studies: list[Study], out: _Output) -> Section:
+def _wave_angle(studies: list[StudyResults], out: _Output) -> Section:
     sec = Section("Wave angle β: definition and evidence")
     sec.blocks.append(Paragraph(
         "The reference paper calibrates on the section where the positive standing wave reaches the pipe invert "
@@ -488,7 +503,7 @@ def _wave_angle(studies: list[Study], out: _Output) -> Section:
     return sec
 
 
-def _snapshot_groups(results_dir: Path, studies: list[Study], out_root: Path) -> list[tuple[str, list[Path]]]:
+def _snapshot_groups(results_dir: Path, studies: list[StudyResults], out_root: Path) -> list[tuple[str, list[Path]]]:
     """Inflow snapshots per study, then per folder outside any study (e.g. ``check/inflow_2d``
     written by ``sphflow check inflow_2d``), skipping the report's own output folder."""
     groups = [(s.name, s.snapshots) for s in studies if s.snapshots]
@@ -504,7 +519,7 @@ def _snapshot_groups(results_dir: Path, studies: list[Study], out_root: Path) ->
     return groups
 
 
-def _inflow(results_dir: Path, studies: list[Study], tests: list[Study], out: _Output) -> Section:
+def _inflow(results_dir: Path, studies: list[StudyResults], tests: list[StudyResults], out: _Output) -> Section:
     sec = Section("2D inflow test")
     for s in tests:
         snaps = [{**snap, "path": s.folder / "runs" / f"{rid}.nc"}

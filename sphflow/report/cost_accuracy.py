@@ -31,7 +31,7 @@ import pandas as pd
 from matplotlib.ticker import NullFormatter
 
 from .accuracy import Accuracy
-from .collect import Study
+from .collect import StudyResults
 from .figures import MEASURED_BETA_DEG, SavedFigure, is_calibration_case, new_figure, save_figure, slug
 from .sensitivity import one_at_a_time, parameter_text
 from .tables import Column, Table
@@ -59,7 +59,7 @@ def pareto_front(cost, error) -> np.ndarray:
     return front
 
 
-def numerics_axes(study: Study) -> list[str]:
+def numerics_axes(study: StudyResults) -> list[str]:
     """Swept parameters that are resolution or numerics choices rather than flow conditions."""
     return [p for p in study.swept if p.startswith("numerics.") or p == "fluid.sound_speed"]
 
@@ -78,7 +78,7 @@ class ErrorMeasure:
     """How the caption and legend name them: 'α = 0 at the same spacing', 'finest complete run', ..."""
 
 
-def error_measure(study: Study, acc: Accuracy) -> ErrorMeasure | None:
+def error_measure(study: StudyResults, acc: Accuracy) -> ErrorMeasure | None:
     """CV(RMSE) [%] if any run has one, else |β_invert − 22.5°| for the calibration case, else None."""
     cv = acc.cv
     if np.isfinite(cv).any():
@@ -107,14 +107,14 @@ def error_measure(study: Study, acc: Accuracy) -> ErrorMeasure | None:
     return None
 
 
-def _alpha_of(study: Study, rid: str) -> float:
+def _alpha_of(study: StudyResults, rid: str) -> float:
     try:
         return float(study.table.at[rid, "numerics.alpha"])
     except (KeyError, TypeError, ValueError):
         return math.nan
 
 
-def wall_time_quality(study: Study, rids) -> pd.Series:
+def wall_time_quality(study: StudyResults, rids) -> pd.Series:
     """Per run: '' when its wall time is a clean measure, else why not ('resumed at t = 0.81 s',
     'shared its cores: CPU 48% of wall time x 2 threads'), or 'not recorded' when the run file
     holds neither a resumption record nor its CPU time (files written before cpu_time_s)."""
@@ -232,7 +232,7 @@ def _thousands(values: np.ndarray) -> int:
     return 3 * int(math.floor(math.log10(finite.max()) / 3))
 
 
-def cost_accuracy_figure(study: Study, axis: str, err: ErrorMeasure, folder: Path) -> SavedFigure:
+def cost_accuracy_figure(study: StudyResults, axis: str, err: ErrorMeasure, folder: Path) -> SavedFigure:
     """Two panels of cost vs error for the runs along ``axis``: particle-steps (the cost that
     compares across machines), then wall time with the runs whose wall time is not clean hollow."""
     rows = one_at_a_time(study, axis)
@@ -276,7 +276,7 @@ def cost_accuracy_figure(study: Study, axis: str, err: ErrorMeasure, folder: Pat
     return save_figure(fig, folder, stem, caption)
 
 
-def cost_accuracy_table(study: Study, axis: str, err: ErrorMeasure) -> Table:
+def cost_accuracy_table(study: StudyResults, axis: str, err: ErrorMeasure) -> Table:
     rows = one_at_a_time(study, axis)
     error = err.values.reindex(rows.index).to_numpy(float)
     is_ref = rows.index.isin(list(err.references))

@@ -39,12 +39,14 @@ import pandas as pd
 from matplotlib.lines import Line2D
 from matplotlib.path import Path as MplPath
 
+from ..diagnostics.classify import CONCLUSIVE_NAMES, FLOW_CLASSES, HELICAL, INCONCLUSIVE, NO_TURNING
 from ..hydraulics import measured_froude_number
 from ..limit_curves import BendGeometry, LimitCurve
-from .collect import GEOMETRY_KEYS, first_present
 from .figures import CLASS_STYLE, EXPERIMENT, new_figure, save_figure
 from .tables import Column, Table
 
+#: The classes that bound the onset: the highest no_turning and the lowest helical Fr0.
+BOUNDING_NAMES = (FLOW_CLASSES[NO_TURNING], FLOW_CLASSES[HELICAL])
 CURVE_COLORS = ("#009E73", "#56B4E9", "#E69F00", "#F0E442", "#882255")
 
 
@@ -59,9 +61,7 @@ def achieved_inflow(runs: pd.DataFrame) -> pd.DataFrame:
     out["h0_over_D_nominal"], out["fr0_nominal"] = out["h0_over_D"], out["fr0"]
     column = lambda name, default=np.nan: (pd.to_numeric(out[name], errors="coerce") if name in out
                                            else pd.Series(default, index=out.index, dtype=float))
-    diameter = pd.Series([float(first_present({k[6:]: v for k, v in r.items() if str(k).startswith("scene.")},
-                                              GEOMETRY_KEYS["D"]))
-                          for r in out.to_dict("records")], index=out.index, dtype=float)
+    diameter = column("scene.diameter")
     gravity = column("fluid.gravity", 9.81).fillna(9.81)
     depth, discharge = column("gauge_depth_mean"), column("discharge_mean")
     h_ach = column("h0_over_D_achieved").fillna(depth / diameter)
@@ -77,14 +77,14 @@ def achieved_inflow(runs: pd.DataFrame) -> pd.DataFrame:
     has = np.isfinite(h_ach) & np.isfinite(fr_ach)
     out.loc[has, "h0_over_D"] = h_ach[has]
     out.loc[has, "fr0"] = fr_ach[has]
-    out["conclusive"] = out["flow_class_name"].isin(("no_turning", "helical", "choking"))
+    out["conclusive"] = out["flow_class_name"].isin(CONCLUSIVE_NAMES)
     return out
 
 
 def usable_for_boundary(runs: pd.DataFrame) -> pd.Series:
     """Runs that may bound the onset: conclusive and at the gauge depth they were asked for."""
     met = runs["gauge_met"] if "gauge_met" in runs else pd.Series(True, index=runs.index)
-    return runs["flow_class_name"].isin(("no_turning", "helical")) & met.astype(bool)
+    return runs["flow_class_name"].isin(BOUNDING_NAMES) & met.astype(bool)
 
 
 def onset_boundary(h0_over_D, fr0, classes, bounds: bool = False) -> pd.DataFrame:
@@ -101,8 +101,8 @@ def onset_boundary(h0_over_D, fr0, classes, bounds: bool = False) -> pd.DataFram
     frame = frame[np.isfinite(frame["h0_over_D"]) & np.isfinite(frame["fr0"])]
     out = []
     for key, group in frame.groupby(frame["h0_over_D"].round(6), sort=True):
-        smooth = group.loc[group["cls"] == "no_turning", "fr0"]
-        helical = group.loc[group["cls"] == "helical", "fr0"]
+        smooth = group.loc[group["cls"] == FLOW_CLASSES[NO_TURNING], "fr0"]
+        helical = group.loc[group["cls"] == FLOW_CLASSES[HELICAL], "fr0"]
         lo = float(smooth.max()) if not smooth.empty else np.nan
         hi = float(helical.min()) if not helical.empty else np.nan
         if smooth.empty or helical.empty:
@@ -371,8 +371,7 @@ BOUND_WORDS = {"midpoint": "midpoint of the bracket", "upper": "upper bound: hel
 
 def boundary_table(runs: pd.DataFrame) -> Table:
     used, why = boundary_selection(runs)
-    left_out = int((used & ~usable_for_boundary(runs) & runs["flow_class_name"].isin(("no_turning", "helical",
-                                                                                        "inconclusive"))).sum())
+    left_out = int((used & ~usable_for_boundary(runs) & runs["flow_class_name"].isin(BOUNDING_NAMES + (FLOW_CLASSES[INCONCLUSIVE],))).sum())
     runs = runs[used & usable_for_boundary(runs)]
     b = onset_boundary(depth_key(runs), runs["fr0"], runs["flow_class_name"], bounds=True)
     rows = [dict(r, fr0_onset=_bound_text(r), bound=BOUND_WORDS[r["bound"]],

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from .collect import flow_class_name
+from ..diagnostics.classify import class_name
 from .tables import Column, Table
 
 VERSION_KEYS = ("sphflow_version", "numba_version", "numpy_version", "git_commit")
@@ -19,7 +19,7 @@ VERSION_KEYS = ("sphflow_version", "numba_version", "numpy_version", "git_commit
 def provenance_table(runs: pd.DataFrame) -> Table:
     """Runs, their outcome and what they cost."""
     rows = [{"study": r.get("study"), "run_id": r.get("run_id"), "case": r.get("case"), "status": r.get("status"),
-             "flow_class": flow_class_name(r.get("flow_class")), "failure_reason": r.get("failure_reason"),
+             "flow_class": class_name(r.get("flow_class")), "failure_reason": r.get("failure_reason"),
              "wall_time_s": r.get("wall_time_s"), "particles": r.get("particles"), "steps": r.get("steps"),
              "particle_steps": r.get("particle_steps")} for r in runs.to_dict("records")]
     columns = [Column("study", "study"), Column("run_id", "run_id", "run\\_id"), Column("case", "case"),

@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..diagnostics.classify import class_name
 from .accuracy import Accuracy
-from .collect import Study, flow_class_name
+from .collect import StudyResults
 from .figures import MEASURED_BETA_DEG, SavedFigure, is_calibration_case, new_figure, save_figure, slug
 from .tables import Column, Table
 from .wave_angle import study_angles
@@ -38,12 +39,12 @@ AXES = {
 }
 
 
-def sensitivity_axes(study: Study) -> list[str]:
+def sensitivity_axes(study: StudyResults) -> list[str]:
     """The reference paper's sensitivity axes that this study sweeps."""
     return [axis for axis in AXES if axis in study.swept]
 
 
-def base_value(study: Study, param: str):
+def base_value(study: StudyResults, param: str):
     """The value of ``param`` the other axes are held at (see the module docstring)."""
     values = study.table[param].dropna() if param in study.table else pd.Series(dtype=float)
     if values.empty:
@@ -62,7 +63,7 @@ def same_value(series: pd.Series, value) -> pd.Series:
         return series.astype(str) == str(value)
 
 
-def one_at_a_time(study: Study, axis: str) -> pd.DataFrame:
+def one_at_a_time(study: StudyResults, axis: str) -> pd.DataFrame:
     """Rows of ``study`` varying only ``axis`` (others at base), sorted by ``axis``."""
     table = study.table
     mask = pd.Series(True, index=table.index)
@@ -88,11 +89,11 @@ def parameter_text(param: str, value) -> str:
     return f"{name} = {text}{unit}"
 
 
-def _fixed_text(study: Study, axis: str) -> str:
+def _fixed_text(study: StudyResults, axis: str) -> str:
     return ", ".join(parameter_text(other, base_value(study, other)) for other in study.swept if other != axis)
 
 
-def sensitivity_table(study: Study, axis: str, acc: Accuracy) -> Table:
+def sensitivity_table(study: StudyResults, axis: str, acc: Accuracy) -> Table:
     """CV(RMSE) [%], β_invert, β_crown and ξ per value of ``axis`` (the reference paper's Table 1 for α,
     Table 2 for Δp0)."""
     spec = AXES[axis]
@@ -107,7 +108,7 @@ def sensitivity_table(study: Study, axis: str, acc: Accuracy) -> Table:
             "cv_source": acc.source.get(rid, "") or acc.reason.get(rid, ""),
             "beta_invert_deg": angles.at[rid, "beta_invert"],
             "beta_crown_deg": f"{crown:.1f}*" if angles.at[rid, "crown_recomputed"] else crown,
-            "xi": row["xi"], "flow_class": flow_class_name(row["flow_class"]),
+            "xi": row["xi"], "flow_class": class_name(row["flow_class"]),
             "run_id": rid,
         })
     paper_table = "Table 1" if axis == "numerics.alpha" else "Table 2"
@@ -146,13 +147,13 @@ def _angle(value) -> str:
     return value if isinstance(value, str) else format(value, ".1f")
 
 
-def _calibration(study: Study, rows: pd.DataFrame) -> bool:
+def _calibration(study: StudyResults, rows: pd.DataFrame) -> bool:
     h = rows["scene.h0_over_D"] if "scene.h0_over_D" in rows else pd.Series(dtype=float)
     f = rows["scene.froude"] if "scene.froude" in rows else pd.Series(dtype=float)
     return len(h) > 0 and all(is_calibration_case(a, b) for a, b in zip(h, f))
 
 
-def sensitivity_figure(study: Study, axis: str, quantity: str, folder: Path) -> SavedFigure:
+def sensitivity_figure(study: StudyResults, axis: str, quantity: str, folder: Path) -> SavedFigure:
     """β or ξ against α or Δp0 (the reference paper's Figs 9-12); β figures draw β_invert and
     β_crown, with the measured 22.5° line when the runs are the paper's calibration case
     (h0/D = 0.6, Fr0 = 2.28)."""

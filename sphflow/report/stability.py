@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..diagnostics.classify import FLOW_CLASSES
+from ..diagnostics.classify import FLOW_CLASSES, NO_RESULT, UNSTABLE, class_name
 from .figures import SavedFigure, new_figure, save_figure
 from .tables import Column, Table
 
@@ -47,8 +47,7 @@ def outcome(row) -> str:
     """'stable', 'unstable' or 'failed' for one run row (see the module docstring)."""
     if row.get("status") != "complete":
         return "failed"
-    fc = row.get("flow_class")
-    if fc is not None and not (isinstance(fc, float) and math.isnan(fc)) and int(fc) == 3:
+    if class_name(row.get("flow_class")) == FLOW_CLASSES[UNSTABLE]:
         return "unstable"
     return "stable"
 
@@ -78,7 +77,7 @@ def combinations(runs: pd.DataFrame) -> pd.DataFrame:
         steady_from = stable["steady_from"] if "steady_from" in stable else pd.Series(math.nan, index=stable.index)
         rec["not_steady"] = int(steady_from.isna().sum())
         classes = stable["flow_class"].dropna().astype(int) if "flow_class" in stable else pd.Series([], dtype=int)
-        rec["classes"] = ", ".join(FLOW_CLASSES[c] for c in sorted(set(classes)) if 0 <= c < len(FLOW_CLASSES))
+        rec["classes"] = ", ".join(class_name(c) for c in sorted(set(classes)) if class_name(c) != NO_RESULT)
         reasons = sorted({r for r in group["failure_reason"].fillna("") if r})
         rec["reasons"] = "; ".join(reasons)
         out.append(rec)
@@ -112,7 +111,7 @@ BASE_DIFFERS = "differs by study"
 
 def base_setting(bases: list[dict]) -> dict:
     """The studies' own base setting per parameter (as the table writes it), from their base
-    configurations (``Study.base``); :data:`BASE_DIFFERS` where they disagree, left out where
+    configurations (``StudyResults.base``); :data:`BASE_DIFFERS` where they disagree, left out where
     none gives it."""
     out = {}
     for p in PARAMETERS:

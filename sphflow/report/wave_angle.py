@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
+from ..diagnostics.classify import HELICAL
 from ..diagnostics.wave_angle import CLOSED_GAP_DP, CROWN_REACH_DP, SHARE, beta_sensitivity
 from .figures import MEASURED_BETA_DEG, SavedFigure, new_figure, save_figure
 from .tables import Column, Table
@@ -64,7 +65,7 @@ def rule_beta_crown(ds: xr.Dataset, diameter: float, dp: float) -> float:
 
 
 def study_angles(study) -> pd.DataFrame:
-    """Per run of a :class:`~sphflow.report.collect.Study`: ``beta_crown`` and ``beta_invert`` [°]
+    """Per run of a :class:`~sphflow.report.collect.StudyResults`: ``beta_crown`` and ``beta_invert`` [°]
     as stored, with ``beta_crown`` recomputed (:func:`rule_beta_crown`) for a helical run whose
     file predates it; ``crown_recomputed`` says where. beta_invert is never recomputed: it needs
     the wall's dry arc, which older files do not hold."""
@@ -74,7 +75,7 @@ def study_angles(study) -> pd.DataFrame:
                         "crown_recomputed": False}, index=table.index)
     for rid in table.index:
         ds = study.datasets.get(rid)
-        if ds is None or math.isfinite(out.at[rid, "beta_crown"]) or table.at[rid, "flow_class"] != 1:
+        if ds is None or math.isfinite(out.at[rid, "beta_crown"]) or table.at[rid, "flow_class"] != HELICAL:
             continue
         row = table.loc[rid]
         D, dp = float(row.get("scene.diameter", math.nan)), float(row.get("numerics.dp", math.nan))

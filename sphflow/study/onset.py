@@ -24,10 +24,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from ..diagnostics.classify import CHOKING, FLOW_CLASSES, HELICAL, INCONCLUSIVE, NO_TURNING, UNSTABLE
+from ..diagnostics.classify import HELICAL, INCONCLUSIVE, NO_TURNING, class_name
 from ..hydraulics import screening_onset_froude
 
-CLASS_NAMES = FLOW_CLASSES
 #: Probe values are rounded so that they (and their run_ids) are stable across reruns.
 DIGITS = 4
 
@@ -44,12 +43,6 @@ class OnsetSettings:
     widen_factor: float = 2.0
     froude_min: float = 1.1
     froude_max: float = 4.0
-
-
-def class_name(flow_class) -> str:
-    if flow_class is None or not 0 <= int(flow_class) < len(CLASS_NAMES):
-        return f"unknown class {flow_class!r}"
-    return CLASS_NAMES[int(flow_class)]
 
 
 def screening_guess(scene, h0_over_D: float, settings: OnsetSettings) -> tuple[float, float, str]:
@@ -248,5 +241,5 @@ def searches_for(settings: OnsetSettings, scene) -> list[tuple[OnsetSearch, floa
     return out
 
 
-__all__ = ["OnsetSettings", "NO_TURNING", "HELICAL", "CHOKING", "UNSTABLE", "INCONCLUSIVE", "CLASS_NAMES", "class_name", "screening_guess",
+__all__ = ["OnsetSettings", "screening_guess",
            "OnsetResult", "OnsetSearch", "searches_for"]

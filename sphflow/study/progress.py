@@ -16,6 +16,7 @@ import sys
 import time
 from typing import TextIO
 
+from ..diagnostics.classify import UNSTABLE
 from ..io.runlog import format_duration
 
 
@@ -57,7 +58,7 @@ class Progress:
             self.elsewhere += 1
         else:
             self.done += 1
-            self.unstable += flow_class == 3
+            self.unstable += flow_class == UNSTABLE
 
     def skip(self, runs: int = 1) -> None:
         self.skipped += runs

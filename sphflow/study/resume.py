@@ -24,12 +24,10 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-import netCDF4
-
+from ..diagnostics.classify import UNSTABLE, class_name
 from ..io.checkpoint import checkpoint_info, checkpoint_path
-from ..io.runfile import INFLOW_2D, run_file_status, run_kind
+from ..io.runfile import INFLOW_2D, read_summary, run_file_status
 from .lock import held_by_other, lock_path
-from .onset import UNSTABLE, class_name
 
 #: The action (and outcome) of a run another process is computing: left alone here.
 ELSEWHERE = "elsewhere"
@@ -82,30 +80,22 @@ class Decision:
 
 
 def read_flow_class(path: Path) -> int | None:
-    """The flow class of a complete run file (None if it cannot be read). A 2D inflow test has
-    no flow class: it is unstable when it failed numerically, else None."""
+    """The flow class of a complete run file (:attr:`sphflow.io.runfile.RunSummary.flow_class`;
+    None if it cannot be read). A 2D inflow test has no flow class: it is unstable when it
+    failed numerically, else None."""
+    return _outcome(path)[0]
+
+
+def _outcome(path: Path) -> tuple[int | None, str]:
+    """A complete file's flow class (None if it cannot be read) and its outcome in words: the
+    class's name, or that it is a 2D inflow test."""
     try:
-        with netCDF4.Dataset(path, "r") as nc:
-            if "numerically_failed" in nc.variables and "flow_class" not in nc.variables:
-                return UNSTABLE if int(nc.variables["numerically_failed"][...].item()) else None
-            return int(nc.variables["flow_class"][...].item())
-    except (OSError, KeyError, ValueError, TypeError):
-        return None
-
-
-def _what(path: Path, flow_class: int | None) -> str:
-    """A complete file's outcome in words: its flow class, or that it is an inflow test."""
-    if flow_class is None and _run_kind_of_file(path) == INFLOW_2D:
-        return "2D inflow test"
-    return class_name(flow_class)
-
-
-def _run_kind_of_file(path: Path) -> str:
-    try:
-        with netCDF4.Dataset(path, "r") as nc:
-            return run_kind({name: nc.getncattr(name) for name in nc.ncattrs()})
-    except OSError:
-        return ""
+        summary = read_summary(path)
+    except (OSError, ValueError):
+        return None, class_name(None)
+    if summary.flow_class is None and summary.run_kind == INFLOW_2D:
+        return None, "2D inflow test"
+    return summary.flow_class, class_name(summary.flow_class)
 
 
 def decide(folders: StudyFolders, run_id: str, *, force: bool = False, retry_failed: bool = False,
@@ -119,10 +109,10 @@ def decide(folders: StudyFolders, run_id: str, *, force: bool = False, retry_fai
         return Decision("run", "forced (--force)", overwrite=True)
     state, why = run_file_status(path)
     if state == "complete":
-        flow_class = read_flow_class(path)
+        flow_class, what = _outcome(path)
         if retry_failed and flow_class == UNSTABLE:
             return Decision("run", "unstable before (--retry-failed)", flow_class, overwrite=True)
-        return Decision("skip", f"complete ({_what(path, flow_class)})", flow_class)
+        return Decision("skip", f"complete ({what})", flow_class)
     for other in elsewhere:
         candidate = other / f"{run_id}.nc"
         holder = held_by_other(candidate)
@@ -130,10 +120,10 @@ def decide(folders: StudyFolders, run_id: str, *, force: bool = False, retry_fai
             return Decision(ELSEWHERE, f"in progress elsewhere, in study {other.parent.name}: {holder.describe()} "
                                        f"holds {lock_path(candidate)}")
         if run_file_status(candidate)[0] == "complete":
-            flow_class = read_flow_class(candidate)
+            flow_class, what = _outcome(candidate)
             if retry_failed and flow_class == UNSTABLE:
                 continue
-            return Decision("reuse", f"complete in {other.parent.name} ({_what(candidate, flow_class)})", flow_class,
+            return Decision("reuse", f"complete in {other.parent.name} ({what})", flow_class,
                             candidate)
     reason = "missing" if state == "missing" else f"corrupt: {why}"
     info = checkpoint_info(checkpoint_path(path))

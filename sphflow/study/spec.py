@@ -84,7 +84,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..config import ConfigError, RunConfig, run_id, validate, with_overrides
+from ..config import ConfigError, RunConfig, flatten, run_id, validate, with_overrides
 from ..scenefile import load_scene_file
 from ..scenes.conduit import run_time_needed
 from .onset import OnsetSettings, searches_for
@@ -271,25 +271,13 @@ def _load_scene(path: Path, scene: Path) -> RunConfig:
         raise StudyError(f"{path}: {err}") from None
 
 
-def _flatten(table: Mapping, prefix: str) -> dict[str, Any]:
-    """{"numerics": {"dp": 1}} -> {"numerics.dp": 1}; TOML dotted keys arrive nested."""
-    flat = {}
-    for key, value in table.items():
-        dotted = f"{prefix}.{key}" if prefix else str(key)
-        if isinstance(value, Mapping):
-            flat.update(_flatten(value, dotted))
-        else:
-            flat[dotted] = value
-    return flat
-
-
 def _section_overrides(path: Path, data: Mapping) -> dict[str, Any]:
     flat = {}
     for section in PARAMETER_SECTIONS:
         table = data.get(section, {})
         if not isinstance(table, Mapping):
             raise StudyError(f"{path}: [{section}] must be a table of study-wide changes")
-        flat.update(_flatten(table, section))
+        flat.update(flatten(table, section))
     if "scene.name" in flat:
         raise StudyError(f"{path}: [scene] name: the scene is chosen by the scene file in [study] scene; "
                          f"it cannot be changed here")
@@ -298,7 +286,7 @@ def _section_overrides(path: Path, data: Mapping) -> dict[str, Any]:
 
 def _parameter_values(path: Path, where: str, table: Mapping, reserved) -> dict[str, Any]:
     """The SECTION.KEY entries of a grid or case table, checked for their section."""
-    values = _flatten({k: v for k, v in table.items() if k not in reserved}, "")
+    values = flatten({k: v for k, v in table.items() if k not in reserved}, "")
     for key in values:
         section = key.partition(".")[0]
         if section not in PARAMETER_SECTIONS or "." not in key:

@@ -23,8 +23,9 @@ from pathlib import Path
 from typing import Callable
 
 from ..config import ConfigError, to_dict
+from ..diagnostics.classify import UNSTABLE
 from ..io.runfile import read_gauge_met, run_file_status
-from ..io.studyfile import aggregate_runs, write_study_file
+from ..io.studyfile import aggregate_runs, varying_parameters, write_study_file
 from .executors import RunOutcome, RunTask, SerialExecutor, accepts_keyword, default_run_function
 from .onset import OnsetResult, OnsetSearch, searches_for
 from .onsetfile import onset_dataset, write_onset_file
@@ -293,29 +294,9 @@ class _Driver:
 
 
 def study_axes(study: Study, configs) -> list[str]:
-    """The study's declared axes, then any other parameter that differs between its runs.
-
-    Only parameters every run has can be coordinates (a run lacking one would be dropped), so
-    a parameter that exists in some scenes only is left to ``scene.name`` to tell apart.
-    """
-    flats = [_flatten(to_dict(c, include_output=False)) for c in configs]
-    axes = [a for a in study.axes if all(a in f for f in flats)]
-    common = set.intersection(*(set(f) for f in flats)) if flats else set()
-    for key in sorted(common - set(axes) - {"schema_version"}):
-        if len({repr(f[key]) for f in flats}) > 1:
-            axes.append(key)
-    return axes
-
-
-def _flatten(node, prefix: str = "") -> dict:
-    flat = {}
-    for key, value in node.items():
-        path = f"{prefix}{key}"
-        if isinstance(value, dict):
-            flat.update(_flatten(value, f"{path}."))
-        else:
-            flat[path] = value
-    return flat
+    """The study's declared axes, then any other parameter that differs between its runs
+    (sphflow.io.studyfile.varying_parameters)."""
+    return varying_parameters([to_dict(c, include_output=False) for c in configs], study.axes)
 
 
 def summary_lines(result: SweepResult) -> list[str]:
@@ -336,9 +317,9 @@ def summary_lines(result: SweepResult) -> list[str]:
         lines.append(f"  in progress elsewhere: {o.label} ({o.run_id}): {who}")
     if result.elsewhere:
         lines.append("  rerun the same command once they are done, to aggregate them into study.nc")
-    unstable = [o for o in result.outcomes.values() if o.flow_class == 3]
+    unstable = [o for o in result.outcomes.values() if o.flow_class == UNSTABLE]
     if unstable:
-        lines.append(f"  {len(unstable)} run(s) unstable (flow class 3): "
+        lines.append(f"  {len(unstable)} run(s) unstable (flow class {UNSTABLE}): "
                      + ", ".join(o.label for o in unstable) + "; --retry-failed re-runs them")
     for r in result.onset:
         onset = (f"Fr0 onset = {r.froude_onset:.4g} (bracket {r.froude_lo:.4g} .. {r.froude_hi:.4g})"
