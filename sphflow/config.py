@@ -18,7 +18,7 @@ import json
 import math
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 #: Bumped whenever the meaning of a parameter changes, so that old run_ids do not collide.
 SCHEMA_VERSION = 1
@@ -155,14 +155,28 @@ class RunConfig:
 # --------------------------------------------------------------------------- validation
 
 
-def _check(name: str, value, ok: bool, allowed: str) -> None:
-    if not ok:
-        raise ConfigError(f"{name} = {value!r} is out of range: allowed {allowed}")
+def out_of_range(name: str, value, allowed: str, *, unit: str = "", context: str = "",
+                 error: type[ConfigError] | None = None) -> ConfigError:
+    """The project's error for a bad value, to raise: ``NAME = VALUE[ UNIT] is out of
+    range[ CONTEXT]: allowed ALLOWED`` (``context`` such as "for scene 'pipe_bend'"), as
+    ``error`` (:class:`ConfigError` or a subclass; ConfigError by default)."""
+    shown = f"{value!r} {unit}" if unit else repr(value)
+    where = f" {context}" if context else ""
+    return (error or ConfigError)(f"{name} = {shown} is out of range{where}: allowed {allowed}")
 
 
-def _finite(name: str, value) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigError(f"{name} = {value!r} is out of range: allowed a finite number")
+def check_range(name: str, value, ok: Callable[[Any], bool] | None, allowed: str, *, integer: bool = False,
+                unit: str = "", context: str = "", error: type[ConfigError] | None = None) -> None:
+    """Raise :func:`out_of_range` unless ``value`` is a number (a bool never is; an ``int`` when
+    ``integer``, else a finite int or float) and ``ok(value)`` holds (``ok`` None: any such
+    number). The one check of a parameter's type and range behind the "is out of range:
+    allowed" messages."""
+    if integer:
+        number = isinstance(value, int) and not isinstance(value, bool)
+    else:
+        number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if not number or (ok is not None and not ok(value)):
+        raise out_of_range(name, value, allowed, unit=unit, context=context, error=error)
 
 
 #: Safety checks a caller may let pass on purpose (the stability study probes where the
@@ -187,41 +201,36 @@ def validate(config: RunConfig, allow_unsafe=()) -> RunConfig:
             value = getattr(obj, fld.name)
             name = f"{group}.{fld.name}"
             if fld.type == "float":
-                _finite(name, value)
+                check_range(name, value, None, "a finite number")
             elif fld.type == "bool" and not isinstance(value, bool):
                 raise ConfigError(f"{name} = {value!r} has the wrong type: allowed true or false")
-    _check("fluid.rho0", f.rho0, f.rho0 > 0, "> 0 kg/m^3")
-    _check("fluid.gamma", f.gamma, f.gamma > 1, "> 1")
-    _check("fluid.sound_speed", f.sound_speed, f.sound_speed > 0, "> 0 m/s")
-    _check("fluid.gravity", f.gravity, f.gravity >= 0, ">= 0 m/s^2")
-    _check("numerics.dp", n.dp, n.dp > 0, "> 0 m")
-    _check("numerics.coef_h", n.coef_h, 0.5 <= n.coef_h <= 3.0, "[0.5, 3]")
-    _check("numerics.alpha", n.alpha, n.alpha >= 0, ">= 0")
-    _check("numerics.courant", n.courant, 0 < n.courant < 1, "(0, 1)")
-    _check(
-        "numerics.shepard_every",
-        n.shepard_every,
-        isinstance(n.shepard_every, int) and not isinstance(n.shepard_every, bool) and n.shepard_every >= 0,
-        "an integer >= 0 (0 = off)",
-    )
-    _check("numerics.rho_min_ratio", n.rho_min_ratio, 0 < n.rho_min_ratio < 1, "(0, 1)")
-    _check("numerics.rho_max_ratio", n.rho_max_ratio, 1 < n.rho_max_ratio < 10, "(1, 10)")
-    _check("numerics.backend", n.backend, n.backend in BACKENDS, " or ".join(repr(b) for b in BACKENDS))
-    _check("numerics.xsph_epsilon", n.xsph_epsilon, 0 <= n.xsph_epsilon <= 1, "[0, 1] (0 = off)")
-    _check("time.t_end", t.t_end, t.t_end > 0, "> 0 s")
-    _check("time.output_interval", t.output_interval, 0 < t.output_interval <= t.t_end, f"(0, t_end = {t.t_end}] s")
-    _check("time.min_time", t.min_time, t.min_time >= 0, ">= 0 s (a value past t_end never stops early)")
-    _check("time.steady_window", t.steady_window, t.steady_window > 0,
-           "> 0 s (a window shorter than output_interval holds one sample)")
-    _check("time.steady_tolerance_dp", t.steady_tolerance_dp, t.steady_tolerance_dp > 0, "> 0")
-    _check("time.steady_noise_z", t.steady_noise_z, 0 <= t.steady_noise_z <= 5, "[0, 5]")
+    check_range("fluid.rho0", f.rho0, lambda v: v > 0, "> 0 kg/m^3")
+    check_range("fluid.gamma", f.gamma, lambda v: v > 1, "> 1")
+    check_range("fluid.sound_speed", f.sound_speed, lambda v: v > 0, "> 0 m/s")
+    check_range("fluid.gravity", f.gravity, lambda v: v >= 0, ">= 0 m/s^2")
+    check_range("numerics.dp", n.dp, lambda v: v > 0, "> 0 m")
+    check_range("numerics.coef_h", n.coef_h, lambda v: 0.5 <= v <= 3.0, "[0.5, 3]")
+    check_range("numerics.alpha", n.alpha, lambda v: v >= 0, ">= 0")
+    check_range("numerics.courant", n.courant, lambda v: 0 < v < 1, "(0, 1)")
+    check_range("numerics.shepard_every", n.shepard_every, lambda v: v >= 0, "an integer >= 0 (0 = off)", integer=True)
+    check_range("numerics.rho_min_ratio", n.rho_min_ratio, lambda v: 0 < v < 1, "(0, 1)")
+    check_range("numerics.rho_max_ratio", n.rho_max_ratio, lambda v: 1 < v < 10, "(1, 10)")
+    if n.backend not in BACKENDS:
+        raise out_of_range("numerics.backend", n.backend, " or ".join(repr(b) for b in BACKENDS))
+    check_range("numerics.xsph_epsilon", n.xsph_epsilon, lambda v: 0 <= v <= 1, "[0, 1] (0 = off)")
+    check_range("time.t_end", t.t_end, lambda v: v > 0, "> 0 s")
+    check_range("time.output_interval", t.output_interval, lambda v: 0 < v <= t.t_end, f"(0, t_end = {t.t_end}] s")
+    check_range("time.min_time", t.min_time, lambda v: v >= 0, ">= 0 s (a value past t_end never stops early)")
+    check_range("time.steady_window", t.steady_window, lambda v: v > 0,
+                "> 0 s (a window shorter than output_interval holds one sample)")
+    check_range("time.steady_tolerance_dp", t.steady_tolerance_dp, lambda v: v > 0, "> 0")
+    check_range("time.steady_noise_z", t.steady_noise_z, lambda v: 0 <= v <= 5, "[0, 5]")
     o = config.output
     if not isinstance(o.vtk_snapshots, bool):
         raise ConfigError(f"output.vtk_snapshots = {o.vtk_snapshots!r} has the wrong type: allowed true or false")
-    _finite("output.vtk_interval", o.vtk_interval)
-    _check("output.vtk_interval", o.vtk_interval, o.vtk_interval > 0, "> 0 s")
-    _check("time.max_steps", t.max_steps,
-           isinstance(t.max_steps, int) and not isinstance(t.max_steps, bool) and t.max_steps >= 0, "an integer >= 0")
+    check_range("output.vtk_interval", o.vtk_interval, None, "a finite number")
+    check_range("output.vtk_interval", o.vtk_interval, lambda v: v > 0, "> 0 s")
+    check_range("time.max_steps", t.max_steps, lambda v: v >= 0, "an integer >= 0", integer=True)
 
     scene = config.scene
     scene.validate(config)
@@ -415,6 +424,8 @@ __all__ = [
     "OutputConfig",
     "RunConfig",
     "validate",
+    "out_of_range",
+    "check_range",
     "UNSAFE_CHECKS",
     "BACKENDS",
     "check_backend",

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .config import (SCHEMA_VERSION, ConfigError, FluidConfig, NumericsConfig, OutputConfig, RunConfig,
-                     TimeConfig, dataclass_from_mapping, validate, with_overrides)
+                     TimeConfig, dataclass_from_mapping, out_of_range, validate, with_overrides)
 
 GROUPS = {"fluid": FluidConfig, "numerics": NumericsConfig, "time": TimeConfig, "output": OutputConfig}
 
@@ -37,8 +37,7 @@ def config_from_mapping(data: Mapping[str, Any], where: str = "scene file") -> R
     from .scenes import SCENES
 
     if "schema_version" in data and data["schema_version"] != SCHEMA_VERSION:
-        raise ConfigError(f"{where}: schema_version = {data['schema_version']!r} is out of range: "
-                          f"allowed {SCHEMA_VERSION!r} (this sphflow)")
+        raise out_of_range(f"{where}: schema_version", data["schema_version"], f"{SCHEMA_VERSION!r} (this sphflow)")
     unknown = set(data) - {"scene", "schema_version", *GROUPS}
     if unknown:
         raise ConfigError(f"{where}: unknown table(s) {', '.join(sorted(unknown))}; "

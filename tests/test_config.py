@@ -621,3 +621,21 @@ def test_dataclass_from_mapping_other_sections():
     assert dataclass_from_mapping(HydrostaticTank, {"dims": 3}, "scene") == HydrostaticTank(dims=3)
     with pytest.raises(ConfigError, match=r"^time\.max_steps = 1\.5"):
         dataclass_from_mapping(TimeConfig, {"max_steps": 1.5}, "time")
+
+
+def test_one_range_check_names_the_parameter_its_value_and_what_is_allowed():
+    """sphflow.config.check_range: the type (a bool is no number; integer=True wants an int) and the
+    range in one message shape, with the value's unit and a context where given."""
+    from sphflow.config import check_range, out_of_range
+    from sphflow.study.spec import StudyError
+
+    check_range("numerics.alpha", 0.1, lambda v: v >= 0, ">= 0")
+    for bad in (True, math.nan, math.inf, "1", None, -1.0):
+        with pytest.raises(ConfigError, match=rf"^numerics\.alpha = {re.escape(repr(bad))} is out of range: allowed >= 0$"):
+            check_range("numerics.alpha", bad, lambda v: v >= 0, ">= 0")
+    with pytest.raises(ConfigError, match=r"^scene\.copies = 1\.0 is out of range: allowed an integer >= 1$"):
+        check_range("scene.copies", 1.0, lambda v: v >= 1, "an integer >= 1", integer=True)
+    with pytest.raises(StudyError, match=r"^time\.t_end = 0\.5 s is out of range for scene 'x': allowed >= 1 s$"):
+        check_range("time.t_end", 0.5, lambda v: v >= 1, ">= 1 s", unit="s", context="for scene 'x'", error=StudyError)
+    assert str(out_of_range("scene.inflow_mode", "up", "'recycle' or 'preload'")) == \
+        "scene.inflow_mode = 'up' is out of range: allowed 'recycle' or 'preload'"

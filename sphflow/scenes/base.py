@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..config import ConfigError, RunConfig
+from ..config import ConfigError, RunConfig, check_range, out_of_range
 from ..sph.eos import hydrostatic_density
 from ..sph.state import FLUID, WALL, ParticleState
 
@@ -101,14 +101,14 @@ def build_state(config: RunConfig, fluid_points: np.ndarray, wall_points: np.nda
     return ParticleState(points[:, 0], points[:, 1], points[:, 2], zero, zero, zero, rho, mass, kind)
 
 
-def check_dims(name: str, dims) -> None:
-    if dims not in (2, 3):
-        raise ConfigError(f"scene.dims = {dims!r} is out of range for scene {name!r}: allowed 2 or 3")
+def check_dims(name: str, dims, allowed: tuple[int, ...] = (2, 3)) -> None:
+    """``scene.dims`` must be one of ``allowed`` for scene ``name``."""
+    if isinstance(dims, bool) or dims not in allowed:
+        raise out_of_range("scene.dims", dims, " or ".join(map(str, allowed)), context=f"for scene {name!r}")
 
 
 def check_positive(where: str, value, unit: str = "m") -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (value > 0) or not math.isfinite(value):
-        raise ConfigError(f"{where} = {value!r} is out of range: allowed > 0 {unit}")
+    check_range(where, value, lambda v: v > 0, f"> 0 {unit}")
 
 
 def check_resolved(where: str, length: float, dp: float, cells: int = 4) -> None:

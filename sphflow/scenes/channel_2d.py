@@ -15,7 +15,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..config import ConfigError, RunConfig
+from ..config import RunConfig, check_range
 from ..sph.eos import hydrostatic_density
 from ..sph.open_boundaries import BufferInflow, PlaneOutflow
 from ..sph.state import BUFFER, FLUID, GONE, WALL, ParticleState
@@ -50,11 +50,11 @@ class Channel2D:
         check_buffer_options(self.buffer_offset_dp, self.inflow_mode)
         t = config.time
         needed = self.settle_time() + 2.0 * t.output_interval
-        if isinstance(t.t_end, (int, float)) and isinstance(t.output_interval, (int, float)) and not t.t_end >= needed:
-            raise ConfigError(
-                f"time.t_end = {t.t_end!r} s is out of range for scene {self.name!r}: allowed >= {needed:.4g} s "
-                f"(the test measures once the front has left the channel, 1.2 length / velocity = "
-                f"{self.settle_time():.4g} s, and needs two samples after that)")
+        if isinstance(t.t_end, (int, float)) and isinstance(t.output_interval, (int, float)):
+            check_range("time.t_end", t.t_end, lambda v: v >= needed,
+                        f">= {needed:.4g} s (the test measures once the front has left the channel, 1.2 length / "
+                        f"velocity = {self.settle_time():.4g} s, and needs two samples after that)", unit="s",
+                        context=f"for scene {self.name!r}")
 
     def settle_time(self) -> float:
         """When the front has left the channel [s]: the inflow test measures from then on."""

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import ConfigError, RunConfig
+from ..config import ConfigError, RunConfig, check_range, out_of_range
 from ..diagnostics.sections import Section, SectionProbe
 from ..hydraulics import discharge_from_froude, flow_area, hydraulic_depth, supercritical_threshold_fr0
 from ..sph.eos import hydrostatic_density
@@ -39,11 +39,10 @@ def buffer_slices(coef_h: float) -> int:
 
 def check_buffer_options(offset_dp, mode) -> None:
     """The buffer-zone inflow's own options, shared by every scene that has one."""
-    if not (isinstance(offset_dp, (int, float)) and math.isfinite(offset_dp) and 0.0 <= offset_dp <= 5.0):
-        raise ConfigError(f"scene.buffer_offset_dp = {offset_dp!r} is out of range: allowed [0, 5] "
-                          f"(delta_z = buffer_offset_dp * dp, >= 0)")
+    check_range("scene.buffer_offset_dp", offset_dp, lambda v: 0.0 <= v <= 5.0,
+                "[0, 5] (delta_z = buffer_offset_dp * dp, >= 0)")
     if mode not in ("recycle", "preload"):
-        raise ConfigError(f"scene.inflow_mode = {mode!r} is out of range: allowed 'recycle' or 'preload'")
+        raise out_of_range("scene.inflow_mode", mode, "'recycle' or 'preload'")
 
 
 @dataclass(frozen=True)
@@ -115,23 +114,19 @@ def check_inflow_fields(scene, config: RunConfig) -> None:
     """The checks shared by conduit scenes (issue: bad input is an error before compute)."""
     check_positive("scene.diameter", scene.diameter)
     h0_over_D, froude = scene.h0_over_D, scene.froude
-    if not (isinstance(h0_over_D, (int, float)) and 0.0 < h0_over_D < 1.0):
-        raise ConfigError(f"scene.h0_over_D = {h0_over_D!r} is out of range: allowed (0, 1)")
-    if not (isinstance(froude, (int, float)) and math.isfinite(froude) and froude > 1.0):
-        raise ConfigError(f"scene.froude = {froude!r} is out of range: allowed finite and > 1 (the buffer-zone "
-                          f"inflow of the reference paper prescribes supercritical flow; Fr0 <= 1 is not "
-                          f"supercritical)")
+    check_range("scene.h0_over_D", h0_over_D, lambda v: 0.0 < v < 1.0, "(0, 1)")
+    check_range("scene.froude", froude, lambda v: v > 1.0, "finite and > 1 (the buffer-zone inflow of the reference "
+                "paper prescribes supercritical flow; Fr0 <= 1 is not supercritical)")
     threshold = float(supercritical_threshold_fr0(h0_over_D))
-    if froude <= threshold:
-        raise ConfigError(f"scene.froude = {froude!r} is out of range for h0/D = {h0_over_D}: allowed > "
-                          f"{threshold:.4g}, where the flow becomes supercritical (classical Froude number "
-                          f"V/sqrt(g A/b) = 1); the buffer-zone inflow is for supercritical flow")
+    check_range("scene.froude", froude, lambda v: v > threshold,
+                f"> {threshold:.4g}, where the flow becomes supercritical (classical Froude number "
+                f"V/sqrt(g A/b) = 1); the buffer-zone inflow is for supercritical flow",
+                context=f"for h0/D = {h0_over_D}")
     check_buffer_options(scene.buffer_offset_dp, scene.inflow_mode)
     offset = scene.buffer_offset_dp
     rows = scene.buffer_rows
-    if isinstance(rows, bool) or not isinstance(rows, int) or rows < 0:
-        raise ConfigError(f"scene.buffer_rows = {rows!r} is out of range: allowed an integer >= 0 (0 = matched "
-                          f"automatically to h0 at the gauge)")
+    check_range("scene.buffer_rows", rows, lambda v: v >= 0,
+                "an integer >= 0 (0 = matched automatically to h0 at the gauge)", integer=True)
     dp = config.numerics.dp
     D = scene.diameter
     if D < 6 * dp:
@@ -145,13 +140,11 @@ def check_inflow_fields(scene, config: RunConfig) -> None:
         raise ConfigError(f"scene.buffer_rows = {rows!r} is out of range: the column would rise above the crown "
                           f"(allowed <= {int((D - offset * dp + dp) / dp)})")
     if not isinstance(scene.match_gauge, bool):
-        raise ConfigError(f"scene.match_gauge = {scene.match_gauge!r} is out of range: allowed true or false")
-    tol = scene.gauge_tolerance
-    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and 0.001 <= tol <= 0.2):
-        raise ConfigError(f"scene.gauge_tolerance = {tol!r} is out of range: allowed [0.001, 0.2] (relative to h0)")
-    corrections = scene.gauge_corrections
-    if isinstance(corrections, bool) or not isinstance(corrections, int) or not 1 <= corrections <= 10:
-        raise ConfigError(f"scene.gauge_corrections = {corrections!r} is out of range: allowed an integer in [1, 10]")
+        raise out_of_range("scene.match_gauge", scene.match_gauge, "true or false")
+    check_range("scene.gauge_tolerance", scene.gauge_tolerance, lambda v: 0.001 <= v <= 0.2,
+                "[0.001, 0.2] (relative to h0)")
+    check_range("scene.gauge_corrections", scene.gauge_corrections, lambda v: 1 <= v <= 10,
+                "an integer in [1, 10]", integer=True)
 
 
 #: A conduit run may stop as steady no sooner than this many transits of its whole domain
@@ -192,10 +185,10 @@ def check_run_length(scene, config: RunConfig) -> None:
     if not (isinstance(t.t_end, (int, float)) and math.isfinite(t.t_end)) or t.stop_when_steady is not True:
         return  # the time checks name a bad value
     needed, why = run_time_needed(scene, config)
-    if t.t_end < needed:
-        raise ConfigError(f"time.t_end = {t.t_end!r} s is out of range for scene {scene.name!r}: allowed >= "
-                          f"{needed:.4g} s ({why}); a shorter run could not establish its flow class (for a "
-                          f"deliberately short run set time.stop_when_steady = false)")
+    check_range("time.t_end", t.t_end, lambda v: v >= needed,
+                f">= {needed:.4g} s ({why}); a shorter run could not establish its flow class (for a "
+                "deliberately short run set time.stop_when_steady = false)", unit="s",
+                context=f"for scene {scene.name!r}")
 
 
 def resolve_inflow(scene, config: RunConfig) -> InflowSpec:

@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
-from ..config import ConfigError, RunConfig
+from ..config import RunConfig, check_range
 from .base import SceneSetup, build_state, check_dims, check_positive, check_resolved, lattice, open_tank_walls, wall_layers
 
 
@@ -28,15 +28,12 @@ class DamBreak2D:
     """Wall height / L (open top)."""
 
     def validate(self, config: RunConfig) -> None:
-        check_dims(self.name, self.dims)
-        if self.dims != 2:
-            raise ConfigError(f"scene.dims = {self.dims!r} is out of range for scene {self.name!r}: allowed 2")
+        check_dims(self.name, self.dims, (2,))
         check_positive("scene.column_width", self.column_width)
         check_resolved("scene.column_width", self.column_width, config.numerics.dp)
         for key in ("column_height_ratio", "tank_length_ratio", "tank_height_ratio"):
             check_positive(f"scene.{key}", getattr(self, key), unit="")
-        if self.tank_length_ratio <= 1.0:
-            raise ConfigError(f"scene.tank_length_ratio = {self.tank_length_ratio!r} is out of range: allowed > 1")
+        check_range("scene.tank_length_ratio", self.tank_length_ratio, lambda v: v > 1.0, "> 1")
 
     def max_flow_speed(self, config: RunConfig) -> float:
         """Free-fall speed sqrt(2 g H) from the top of the column."""

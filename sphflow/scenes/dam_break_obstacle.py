@@ -23,8 +23,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..config import ConfigError, RunConfig
-from .base import SceneSetup, build_state, check_positive, check_resolved, inside_box, lattice, open_tank_walls, wall_layers
+from ..config import RunConfig, check_range, out_of_range
+from .base import (SceneSetup, build_state, check_dims, check_positive, check_resolved, inside_box, lattice,
+                   open_tank_walls, wall_layers)
 
 
 @dataclass(frozen=True)
@@ -39,19 +40,16 @@ class DamBreakObstacle:
     """Identical tanks one after another along x (see the module docstring)."""
 
     def validate(self, config: RunConfig) -> None:
-        if self.dims != 3:
-            raise ConfigError(f"scene.dims = {self.dims!r} is out of range for scene {self.name!r}: allowed 3")
-        if isinstance(self.copies, bool) or not isinstance(self.copies, int) or self.copies < 1:
-            raise ConfigError(f"scene.copies = {self.copies!r} is out of range: allowed an integer >= 1")
+        check_dims(self.name, self.dims, (3,))
+        check_range("scene.copies", self.copies, lambda v: v >= 1, "an integer >= 1", integer=True)
         dp = config.numerics.dp
         for key, length in (("tank", 3), ("water", 3), ("obstacle_size", 3), ("obstacle_corner", 2)):
             value = getattr(self, key)
             if not isinstance(value, (tuple, list)) or len(value) != length:
-                raise ConfigError(f"scene.{key} = {value!r} is out of range: allowed {length} lengths in m")
+                raise out_of_range(f"scene.{key}", value, f"{length} lengths in m")
             for k, v in enumerate(value):
                 if key == "obstacle_corner":
-                    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                        raise ConfigError(f"scene.{key}[{k}] = {v!r} is out of range: allowed a finite number (m)")
+                    check_range(f"scene.{key}[{k}]", v, None, "a finite number (m)")
                 else:
                     check_positive(f"scene.{key}[{k}]", v)
                     check_resolved(f"scene.{key}[{k}]", v, dp, cells=2)

@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
-from ..config import ConfigError, RunConfig
+from ..config import ConfigError, RunConfig, check_range
 from ..diagnostics.sections import Section
 from .base import SceneSetup, check_positive, wall_layers
 from .conduit import (ConduitInflow, build_conduit, check_inflow_fields, check_run_length, max_conduit_speed,
@@ -62,24 +62,19 @@ class PipeBend(ConduitInflow):
         D, R = self.diameter, self.bend_radius
         check_positive("scene.bend_radius", R)
         thickness = wall_layers(config.numerics.coef_h) * config.numerics.dp
-        if R <= 0.5 * D + thickness:
-            raise ConfigError(f"scene.bend_radius = {R!r} m is out of range: allowed > D/2 + wall thickness = "
-                              f"{0.5 * D + thickness:.4g} m (with R <= D/2 the bend would intersect itself)")
+        check_range("scene.bend_radius", R, lambda v: v > 0.5 * D + thickness,
+                    f"> D/2 + wall thickness = {0.5 * D + thickness:.4g} m (with R <= D/2 the bend would "
+                    "intersect itself)", unit="m")
         theta = self.deflection_deg
-        if not (isinstance(theta, (int, float)) and 0.0 < theta <= 180.0):
-            raise ConfigError(f"scene.deflection_deg = {theta!r} is out of range: allowed (0, 180] degree")
+        check_range("scene.deflection_deg", theta, lambda v: 0.0 < v <= 180.0, "(0, 180] degree")
         check_reach("scene.upstream_length", self.upstream_length, config)
         check_reach("scene.downstream_length", self.downstream_length, config)
-        S = self.bottom_slope
-        if not (isinstance(S, (int, float)) and 0.0 <= S <= 0.1):
-            raise ConfigError(f"scene.bottom_slope = {S!r} is out of range: allowed [0, 0.1]")
-        g = self.gauge_distance
-        if not (isinstance(g, (int, float)) and 0.0 <= g < self.upstream_length - 2.0 * config.numerics.h):
-            raise ConfigError(f"scene.gauge_distance = {g!r} m is out of range: allowed [0, upstream_length - 2h) = "
-                              f"[0, {self.upstream_length - 2.0 * config.numerics.h:.4g}) m")
-        step = self.section_step_deg
-        if not (isinstance(step, (int, float)) and 0.1 <= step <= theta):
-            raise ConfigError(f"scene.section_step_deg = {step!r} is out of range: allowed [0.1, deflection_deg]")
+        check_range("scene.bottom_slope", self.bottom_slope, lambda v: 0.0 <= v <= 0.1, "[0, 0.1]")
+        end = self.upstream_length - 2.0 * config.numerics.h
+        check_range("scene.gauge_distance", self.gauge_distance, lambda g: 0.0 <= g < end,
+                    f"[0, upstream_length - 2h) = [0, {end:.4g}) m", unit="m")
+        check_range("scene.section_step_deg", self.section_step_deg, lambda v: 0.1 <= v <= theta,
+                    "[0.1, deflection_deg]")
         check_run_length(self, config)
 
     def max_flow_speed(self, config: RunConfig) -> float:

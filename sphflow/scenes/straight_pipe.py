@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
-from ..config import ConfigError, RunConfig
+from ..config import RunConfig, check_range
 from ..diagnostics.sections import Section
 from .base import SceneSetup
 from .conduit import (ConduitInflow, build_conduit, check_inflow_fields, check_run_length, max_conduit_speed,
@@ -35,10 +35,9 @@ class StraightPipe(ConduitInflow):
     def validate(self, config: RunConfig) -> None:
         check_inflow_fields(self, config)
         check_reach("scene.length", self.length, config)
-        g = self.gauge_distance
-        if not (isinstance(g, (int, float)) and 0.0 <= g < self.length - 2.0 * config.numerics.h):
-            raise ConfigError(f"scene.gauge_distance = {g!r} m is out of range: allowed [0, length - 2h) = "
-                              f"[0, {self.length - 2.0 * config.numerics.h:.4g}) m")
+        end = self.length - 2.0 * config.numerics.h
+        check_range("scene.gauge_distance", self.gauge_distance, lambda g: 0.0 <= g < end,
+                    f"[0, length - 2h) = [0, {end:.4g}) m", unit="m")
         check_run_length(self, config)
 
     def max_flow_speed(self, config: RunConfig) -> float:

@@ -11,7 +11,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..config import ConfigError, RunConfig
+from ..config import RunConfig, check_range
 from .base import SceneSetup, build_state, check_dims, check_positive, check_resolved, lattice, open_tank_walls, wall_layers
 
 
@@ -35,8 +35,7 @@ class HydrostaticTank:
         for key in ("width", "water_depth") + (("breadth",) if self.dims == 3 else ()):
             check_positive(f"scene.{key}", getattr(self, key))
             check_resolved(f"scene.{key}", getattr(self, key), dp)
-        if not (isinstance(self.freeboard, (int, float)) and 0 <= self.freeboard < math.inf):
-            raise ConfigError(f"scene.freeboard = {self.freeboard!r} is out of range: allowed finite and >= 0 m")
+        check_range("scene.freeboard", self.freeboard, lambda v: v >= 0, "finite and >= 0 m")
 
     def max_flow_speed(self, config: RunConfig) -> float:
         """Long-wave celerity sqrt(g H): the fastest motion a settling column can have."""

@@ -97,6 +97,8 @@ def check_scheduler_address(address: str) -> None:
 
 
 def _check_options(args) -> None:
+    from ..config import check_range
+
     if args.executor == "serial" and args.scheduler:
         raise ValueError("--scheduler needs --executor dask")
     if args.scheduler is not None:
@@ -106,8 +108,8 @@ def _check_options(args) -> None:
             if getattr(args, name) is not None:
                 where = "--executor serial" if args.executor == "serial" else "--scheduler"
                 raise ValueError(f"--{name.replace('_', '-')} sizes the local dask cluster; it has no meaning with {where}")
-    if args.retries is not None and args.retries < 0:
-        raise ValueError(f"--retries = {args.retries} is out of range: allowed >= 0")
+    if args.retries is not None:
+        check_range("--retries", args.retries, lambda v: v >= 0, ">= 0", integer=True)
     check_checkpoint_every(args.checkpoint_every)
 
 

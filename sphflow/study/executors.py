@@ -46,7 +46,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from ..config import RunConfig
+from ..config import RunConfig, check_range
 from ..io.runfile import run_file_status
 from .lock import RunLock, RunLockHeld
 from .resume import ELSEWHERE, read_flow_class
@@ -282,8 +282,8 @@ def local_cluster_shape(workers: int | None = None, threads_per_worker: int | No
     """(workers, threads per worker) with workers x threads = the machine's cores by default."""
     cpus = cpus or os.cpu_count() or 1
     for name, value in (("--workers", workers), ("--threads-per-worker", threads_per_worker)):
-        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
-            raise ValueError(f"{name} = {value!r} is out of range: allowed an integer >= 1")
+        if value is not None:
+            check_range(name, value, lambda v: v >= 1, "an integer >= 1", integer=True)
     if workers and threads_per_worker:
         return workers, threads_per_worker
     if workers:
@@ -334,10 +334,9 @@ def gpu_worker_devices(workers: int | None, devices) -> tuple[str, ...]:
                          "numerics.backend = 'cpu'")
     if workers is None:
         return devices
-    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= len(devices):
-        raise ValueError(f"--workers = {workers!r} is out of range for a study on the CUDA backend: allowed an "
-                         f"integer in 1..{len(devices)} (one run per GPU; this machine shows {len(devices)}: "
-                         f"CUDA_VISIBLE_DEVICES {','.join(devices)})")
+    check_range("--workers", workers, lambda v: 1 <= v <= len(devices),
+                f"an integer in 1..{len(devices)} (one run per GPU; this machine shows {len(devices)}: "
+                f"CUDA_VISIBLE_DEVICES {','.join(devices)})", integer=True, context="for a study on the CUDA backend")
     return devices[:workers]
 
 

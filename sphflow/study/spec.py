@@ -84,7 +84,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..config import ConfigError, RunConfig, flatten, run_id, validate, with_overrides
+from ..config import ConfigError, RunConfig, check_range, flatten, run_id, validate, with_overrides
 from ..scenefile import load_scene_file
 from ..scenes.conduit import run_time_needed
 from .onset import OnsetSettings, searches_for
@@ -240,9 +240,8 @@ def _study_table(path: Path, table) -> dict:
         if key in table and not isinstance(table[key], str):
             raise StudyError(f"{path}: [study] {key} = {table[key]!r} has the wrong type: expected {_STUDY_KEYS[key]}")
     _allow_unsafe(path, "[study]", table)
-    retries = table.get("retries", 2)
-    if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
-        raise StudyError(f"{path}: [study] retries = {retries!r} is out of range: expected {_STUDY_KEYS['retries']}")
+    check_range(f"{path}: [study] retries", table.get("retries", 2), lambda v: v >= 0, _STUDY_KEYS["retries"],
+                integer=True, error=StudyError)
     return dict(table)
 
 
@@ -380,23 +379,21 @@ def _onset_settings(path: Path, table) -> OnsetSettings:
     etas = kwargs.get("h0_over_D", [])
     if not etas:
         raise StudyError(f"{path}: [onset] h0_over_D is an empty axis: expected {_ONSET_KEYS['h0_over_D'][1]}")
-    for eta in etas:
-        if isinstance(eta, bool) or not isinstance(eta, (int, float)) or not 0 < eta < 1:
-            raise StudyError(f"{path}: [onset] h0_over_D value {eta!r} is out of range: allowed (0, 1)")
+    for k, eta in enumerate(etas):
+        check_range(f"{path}: [onset] h0_over_D[{k}]", eta, lambda v: 0 < v < 1, "(0, 1)", error=StudyError)
     kwargs["h0_over_D"] = tuple(float(e) for e in etas)
     settings = OnsetSettings(**kwargs)
     checks = (
-        ("tolerance", settings.tolerance > 0),
-        ("max_runs", settings.max_runs >= 2),
-        ("bracket_half_width", settings.bracket_half_width > 0),
-        ("widen_factor", settings.widen_factor >= 1),
-        ("froude_min", settings.froude_min > 0),
-        ("froude_max", settings.froude_max > settings.froude_min),
+        ("tolerance", lambda v: v > 0),
+        ("max_runs", lambda v: v >= 2),
+        ("bracket_half_width", lambda v: v > 0),
+        ("widen_factor", lambda v: v >= 1),
+        ("froude_min", lambda v: v > 0),
+        ("froude_max", lambda v: v > settings.froude_min),
     )
     for key, ok in checks:
-        if not ok:
-            raise StudyError(f"{path}: [onset] {key} = {getattr(settings, key)!r} is out of range: "
-                             f"allowed {_ONSET_KEYS[key][1]}")
+        check_range(f"{path}: [onset] {key}", getattr(settings, key), ok, _ONSET_KEYS[key][1],
+                    integer=_ONSET_KEYS[key][0] is int, error=StudyError)
     return settings
 
 
