@@ -701,7 +701,10 @@ def _completeness(nc: netCDF4.Dataset, path: Path) -> tuple[str, str]:
     if missing:
         return "corrupt", f"{path} lacks required variable(s) {missing}"
     for name in required:
-        nc.variables[name][...]  # reading proves the data chunks are intact
+        try:
+            nc.variables[name][...]  # reading proves the data chunks are intact
+        except Exception as exc:  # a damaged chunk makes the file incomplete, not the reader fail
+            return "corrupt", f"{path} cannot be read: {type(exc).__name__}: {exc}"
     status = nc.getncattr("status") if "status" in nc.ncattrs() else None
     if status != "complete":
         reason = nc.getncattr("failure_reason") if "failure_reason" in nc.ncattrs() else ""

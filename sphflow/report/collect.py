@@ -174,11 +174,15 @@ def _plain(value):
 
 
 def _summary_row(summary: RunSummary) -> dict:
-    """The row of a run whose file is not complete: what it says about itself, no results."""
-    row = {"run_id": summary.run_id, **flatten(summary.parameters), **summary.costs, **summary.provenance}
-    row.update({name: math.nan for name in RESULT_VARIABLES})
-    row["status"] = summary.status or "incomplete"
-    row["failure_reason"] = summary.failure_reason or f"run file incomplete: {summary.problem}"
+    """The row of a run from its own file: what it says about itself, and its results only
+    when it is complete."""
+    row = {"run_id": summary.run_id, **flatten(summary.parameters), **summary.costs, **summary.provenance,
+           "status": summary.status, "failure_reason": summary.failure_reason, "path": str(summary.path)}
+    row.update({name: summary.results.get(name, math.nan) if summary.complete else math.nan
+                for name in RESULT_VARIABLES})
+    if not summary.complete:
+        row["status"] = summary.status or "incomplete"
+        row["failure_reason"] = summary.failure_reason or f"run file incomplete: {summary.problem}"
     return row
 
 
@@ -208,20 +212,25 @@ def load_study_results(folder: str | Path) -> StudyResults:
         if old is not None:
             notes.append(f"{study_path} {why}; the run table is rebuilt from the run files in {folder / 'runs'} "
                          "(`sphflow sweep` of the study writes study.nc again)")
-        study = _rebuild(folder, complete, old)
+        try:
+            study = _rebuild(folder, complete, old)
+        except ValueError as err:  # e.g. run files of two kinds: no study file can hold them
+            notes.append(f"the run files in {folder / 'runs'} cannot be aggregated into a study file ({err}); "
+                         "each run is read from its own file")
+            study = None
     listed = _study_rows(study) if study is not None else {}
 
     rows, datasets = {}, {}
     for summary in summaries:
         rid = summary.run_id
-        if summary.complete and rid in listed:
-            rows[rid] = {**listed.pop(rid), "path": str(summary.path)}
+        if summary.complete:
+            rows[rid] = {**listed.pop(rid), "path": str(summary.path)} if rid in listed else _summary_row(summary)
             datasets[rid] = read_run_file(summary.path)
-        elif not summary.complete:
+        else:
             listed.pop(rid, None)  # the file says more than a study file that still lists it
             problem = f"status = {summary.status!r}" if summary.status != "complete" else summary.problem
             notes.append(f"{summary.path.name}: not complete ({problem}); its results are not used")
-            rows[rid] = {**_summary_row(summary), "path": str(summary.path)}
+            rows[rid] = _summary_row(summary)
     for rid, rec in listed.items():  # listed in study.nc but no readable run file
         notes.append(f"{rid}: listed in study.nc but runs/{rid}.nc is missing or unreadable; its results come "
                      "from study.nc and it has no profile")

@@ -65,18 +65,21 @@ def measured_speed(results: Path) -> MeasuredSpeed | None:
 
     A run reused by several studies is in each of their folders; it counts once.
     """
-    import xarray as xr
-
-    from ..io.runfile import run_file_status
+    from ..io.runfile import read_summary
 
     total_steps, total_wall, runs = 0.0, 0.0, 0
     seen = set()
     for path in sorted(Path(results).glob("*/runs/*.nc")):
-        if path.name in seen or run_file_status(path)[0] != "complete":
+        if path.name in seen:
+            continue
+        try:
+            summary = read_summary(path)
+        except (OSError, ValueError):  # a file that cannot be read times nothing
+            continue
+        if not summary.complete:
             continue
         seen.add(path.name)
-        with xr.open_dataset(path, engine="netcdf4") as ds:
-            steps, wall = float(ds.attrs.get("particle_steps", 0)), float(ds.attrs.get("wall_time_s", 0))
+        steps, wall = summary.costs["particle_steps"], summary.costs["wall_time_s"]
         if steps > 0 and wall > 0:
             total_steps, total_wall, runs = total_steps + steps, total_wall + wall, runs + 1
     return MeasuredSpeed(total_steps / total_wall, runs) if runs else None
