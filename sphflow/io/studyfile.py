@@ -140,11 +140,11 @@ def _read_rows(run_paths) -> tuple[list[dict], list[tuple[str, str]]]:
 
 
 def _row_problem(summary: RunSummary) -> str:
-    """Why a complete file cannot be a row ('' when it can): its kind, or a missing cost attribute."""
+    """Why a complete file cannot be a row ('' when it can): its kind, or a missing count (the
+    float costs may be NaN, "unknown", in a run file; the counts are integers or absent)."""
     if summary.run_kind not in RESULTS_BY_KIND:
         return f"its run_kind {summary.run_kind!r} has no study-file layout"
-    missing = [name for name in RUN_COSTS if not math.isfinite(summary.costs[name])
-               and (name in INT_COSTS or name == "wall_time_s")]
+    missing = [name for name in INT_COSTS if not math.isfinite(summary.costs[name])]
     return f"it lacks attribute(s) {missing}" if missing else ""
 
 
