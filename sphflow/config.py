@@ -165,16 +165,19 @@ def out_of_range(name: str, value, allowed: str, *, unit: str = "", context: str
     return (error or ConfigError)(f"{name} = {shown} is out of range{where}: allowed {allowed}")
 
 
+def is_number(value, integer: bool = False) -> bool:
+    """Whether ``value`` is a number a parameter may hold: an int or float (an int only, when
+    ``integer``); a bool never is one, though Python counts it as an int."""
+    return isinstance(value, int if integer else (int, float)) and not isinstance(value, bool)
+
+
 def check_range(name: str, value, ok: Callable[[Any], bool] | None, allowed: str, *, integer: bool = False,
                 unit: str = "", context: str = "", error: type[ConfigError] | None = None) -> None:
     """Raise :func:`out_of_range` unless ``value`` is a number (a bool never is; an ``int`` when
     ``integer``, else a finite int or float) and ``ok(value)`` holds (``ok`` None: any such
     number). The one check of a parameter's type and range behind the "is out of range:
     allowed" messages."""
-    if integer:
-        number = isinstance(value, int) and not isinstance(value, bool)
-    else:
-        number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    number = is_number(value, integer) and (integer or math.isfinite(value))
     if not number or (ok is not None and not ok(value)):
         raise out_of_range(name, value, allowed, unit=unit, context=context, error=error)
 
@@ -289,7 +292,7 @@ def _normalise(value, declared: str | None = None, identity: bool = False):
     ``identity`` leaves out the dataclass fields marked :data:`OMITTED_AT_DEFAULT` whose
     canonical value is their default's.
     """
-    if declared == "float" and isinstance(value, int) and not isinstance(value, bool):
+    if declared == "float" and is_number(value, integer=True):
         value = float(value)
     if declared == "int" and isinstance(value, float) and value.is_integer():
         value = int(value)
@@ -386,11 +389,11 @@ def _coerce(value, type_name, where: str):
             raise ConfigError(f"{where} = {value!r} has the wrong type: expected true or false")
         return value
     if type_name == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
+        if not is_number(value, integer=True):
             raise ConfigError(f"{where} = {value!r} has the wrong type: expected an integer")
         return value
     if type_name == "float":
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if not is_number(value):
             raise ConfigError(f"{where} = {value!r} has the wrong type: expected a number")
         return float(value)
     if type_name == "str":
@@ -425,6 +428,7 @@ __all__ = [
     "RunConfig",
     "validate",
     "out_of_range",
+    "is_number",
     "check_range",
     "UNSAFE_CHECKS",
     "BACKENDS",

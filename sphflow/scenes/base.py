@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..config import ConfigError, RunConfig, check_range, out_of_range
+from ..config import ConfigError, RunConfig, check_range
 from ..sph.eos import hydrostatic_density
 from ..sph.state import FLUID, WALL, ParticleState
 
@@ -103,8 +103,8 @@ def build_state(config: RunConfig, fluid_points: np.ndarray, wall_points: np.nda
 
 def check_dims(name: str, dims, allowed: tuple[int, ...] = (2, 3)) -> None:
     """``scene.dims`` must be one of ``allowed`` for scene ``name``."""
-    if isinstance(dims, bool) or dims not in allowed:
-        raise out_of_range("scene.dims", dims, " or ".join(map(str, allowed)), context=f"for scene {name!r}")
+    check_range("scene.dims", dims, lambda v: v in allowed, " or ".join(map(str, allowed)), integer=True,
+                context=f"for scene {name!r}")
 
 
 def check_positive(where: str, value, unit: str = "m") -> None:

@@ -84,7 +84,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..config import ConfigError, RunConfig, check_range, flatten, run_id, validate, with_overrides
+from ..config import ConfigError, RunConfig, check_range, flatten, is_number, run_id, validate, with_overrides
 from ..scenefile import load_scene_file
 from ..scenes.conduit import run_time_needed
 from .onset import OnsetSettings, searches_for
@@ -370,9 +370,7 @@ def _onset_settings(path: Path, table) -> OnsetSettings:
     kwargs = {}
     for key, value in table.items():
         kind, allowed = _ONSET_KEYS[key]
-        wrong = (isinstance(value, bool)
-                 or (kind is float and not isinstance(value, (int, float)))
-                 or (kind is not float and not isinstance(value, kind)))
+        wrong = not (is_number(value, integer=kind is int) if kind in (int, float) else isinstance(value, kind))
         if wrong:
             raise StudyError(f"{path}: [onset] {key} = {value!r} has the wrong type: expected {allowed}")
         kwargs[key] = float(value) if kind is float else value
