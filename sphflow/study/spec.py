@@ -84,7 +84,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..config import ConfigError, RunConfig, run_id, validate, with_overrides
+from ..config import ConfigError, RunConfig, check_range, flatten, is_number, run_id, validate, with_overrides
 from ..scenefile import load_scene_file
 from ..scenes.conduit import run_time_needed
 from .onset import OnsetSettings, searches_for
@@ -240,9 +240,8 @@ def _study_table(path: Path, table) -> dict:
         if key in table and not isinstance(table[key], str):
             raise StudyError(f"{path}: [study] {key} = {table[key]!r} has the wrong type: expected {_STUDY_KEYS[key]}")
     _allow_unsafe(path, "[study]", table)
-    retries = table.get("retries", 2)
-    if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
-        raise StudyError(f"{path}: [study] retries = {retries!r} is out of range: expected {_STUDY_KEYS['retries']}")
+    check_range(f"{path}: [study] retries", table.get("retries", 2), lambda v: v >= 0, _STUDY_KEYS["retries"],
+                integer=True, error=StudyError)
     return dict(table)
 
 
@@ -271,25 +270,13 @@ def _load_scene(path: Path, scene: Path) -> RunConfig:
         raise StudyError(f"{path}: {err}") from None
 
 
-def _flatten(table: Mapping, prefix: str) -> dict[str, Any]:
-    """{"numerics": {"dp": 1}} -> {"numerics.dp": 1}; TOML dotted keys arrive nested."""
-    flat = {}
-    for key, value in table.items():
-        dotted = f"{prefix}.{key}" if prefix else str(key)
-        if isinstance(value, Mapping):
-            flat.update(_flatten(value, dotted))
-        else:
-            flat[dotted] = value
-    return flat
-
-
 def _section_overrides(path: Path, data: Mapping) -> dict[str, Any]:
     flat = {}
     for section in PARAMETER_SECTIONS:
         table = data.get(section, {})
         if not isinstance(table, Mapping):
             raise StudyError(f"{path}: [{section}] must be a table of study-wide changes")
-        flat.update(_flatten(table, section))
+        flat.update(flatten(table, section))
     if "scene.name" in flat:
         raise StudyError(f"{path}: [scene] name: the scene is chosen by the scene file in [study] scene; "
                          f"it cannot be changed here")
@@ -298,7 +285,7 @@ def _section_overrides(path: Path, data: Mapping) -> dict[str, Any]:
 
 def _parameter_values(path: Path, where: str, table: Mapping, reserved) -> dict[str, Any]:
     """The SECTION.KEY entries of a grid or case table, checked for their section."""
-    values = _flatten({k: v for k, v in table.items() if k not in reserved}, "")
+    values = flatten({k: v for k, v in table.items() if k not in reserved}, "")
     for key in values:
         section = key.partition(".")[0]
         if section not in PARAMETER_SECTIONS or "." not in key:
@@ -383,32 +370,28 @@ def _onset_settings(path: Path, table) -> OnsetSettings:
     kwargs = {}
     for key, value in table.items():
         kind, allowed = _ONSET_KEYS[key]
-        wrong = (isinstance(value, bool)
-                 or (kind is float and not isinstance(value, (int, float)))
-                 or (kind is not float and not isinstance(value, kind)))
+        wrong = not (is_number(value, integer=kind is int) if kind in (int, float) else isinstance(value, kind))
         if wrong:
             raise StudyError(f"{path}: [onset] {key} = {value!r} has the wrong type: expected {allowed}")
         kwargs[key] = float(value) if kind is float else value
     etas = kwargs.get("h0_over_D", [])
     if not etas:
         raise StudyError(f"{path}: [onset] h0_over_D is an empty axis: expected {_ONSET_KEYS['h0_over_D'][1]}")
-    for eta in etas:
-        if isinstance(eta, bool) or not isinstance(eta, (int, float)) or not 0 < eta < 1:
-            raise StudyError(f"{path}: [onset] h0_over_D value {eta!r} is out of range: allowed (0, 1)")
+    for k, eta in enumerate(etas):
+        check_range(f"{path}: [onset] h0_over_D[{k}]", eta, lambda v: 0 < v < 1, "(0, 1)", error=StudyError)
     kwargs["h0_over_D"] = tuple(float(e) for e in etas)
     settings = OnsetSettings(**kwargs)
     checks = (
-        ("tolerance", settings.tolerance > 0),
-        ("max_runs", settings.max_runs >= 2),
-        ("bracket_half_width", settings.bracket_half_width > 0),
-        ("widen_factor", settings.widen_factor >= 1),
-        ("froude_min", settings.froude_min > 0),
-        ("froude_max", settings.froude_max > settings.froude_min),
+        ("tolerance", lambda v: v > 0),
+        ("max_runs", lambda v: v >= 2),
+        ("bracket_half_width", lambda v: v > 0),
+        ("widen_factor", lambda v: v >= 1),
+        ("froude_min", lambda v: v > 0),
+        ("froude_max", lambda v: v > settings.froude_min),
     )
     for key, ok in checks:
-        if not ok:
-            raise StudyError(f"{path}: [onset] {key} = {getattr(settings, key)!r} is out of range: "
-                             f"allowed {_ONSET_KEYS[key][1]}")
+        check_range(f"{path}: [onset] {key}", getattr(settings, key), ok, _ONSET_KEYS[key][1],
+                    integer=_ONSET_KEYS[key][0] is int, error=StudyError)
     return settings
 
 
