@@ -8,7 +8,8 @@ import pandas as pd
 import pytest
 
 from sphflow import hydraulics
-from sphflow.limit_curves import BendGeometry, CurveFileError, default_curve_folder, load_curve, load_curves
+from sphflow.data import curve_folder
+from sphflow.report.limit_curves import BendGeometry, CurveFileError, load_curve, load_curves
 from sphflow.report.figures import plt
 from sphflow.report.onset_map import plot_onset_map
 
@@ -22,7 +23,7 @@ def _write(tmp_path, name, text):
 
 
 def test_shipped_curves_cite_their_source_and_hold_no_invented_data():
-    curves = {c.path.stem: c for c in load_curves(default_curve_folder())}
+    curves = {c.path.stem: c for c in load_curves(curve_folder())}
     assert set(curves) >= {"screening_knapp_ippen", "kolarevic_2015", "hager_gisonni"}
     kol, hg, scr = curves["kolarevic_2015"], curves["hager_gisonni"], curves["screening_knapp_ippen"]
     assert kol.doi == "10.1080/00221686.2014.932856" and "Journal of Hydraulic Research" in kol.citation
@@ -34,7 +35,7 @@ def test_shipped_curves_cite_their_source_and_hold_no_invented_data():
 
 
 def test_screening_curve_is_the_hydraulics_estimate_over_its_range():
-    curve = load_curve(default_curve_folder() / "screening_knapp_ippen.toml")
+    curve = load_curve(curve_folder() / "screening_knapp_ippen.toml")
     x, y = curve.evaluate(SEED_BEND)
     assert x[0] == pytest.approx(0.3) and x[-1] == pytest.approx(0.8)
     expected = hydraulics.screening_onset_froude(0.15, 0.6, 0.45, math.radians(45.0))

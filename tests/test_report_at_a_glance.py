@@ -9,13 +9,15 @@ from __future__ import annotations
 
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
 from sphflow.config import to_dict
-from sphflow.limit_curves import BendGeometry, default_curve_folder, load_curves
+from sphflow.data import curve_folder
+from sphflow.report.limit_curves import BendGeometry, load_curves
 from sphflow.report import build, cost_accuracy, profiles
 from sphflow.report.accuracy import study_accuracy
 from sphflow.report.collect import load_study
@@ -59,7 +61,7 @@ def _capture(monkeypatch, module):
 
 def test_the_experiment_is_a_measurement_on_the_map_and_curves_without_data_are_not_legend_entries(tmp_path):
     runs = onset_runs([(0.6, 1.2, "no_turning", 0.09), (0.6, 1.6, "helical", 0.09), (0.5, 2.5, "helical")])
-    curves = load_curves(default_curve_folder())
+    curves = load_curves(curve_folder())
     empty = [c for c in curves if not c.has_data]
     assert empty  # the shipped Hager & Gisonni and Kolarević curves hold no data yet
     fig, ax = new_figure(7.6, 6.4)
@@ -223,7 +225,7 @@ def test_spacing_panels_run_from_coarse_to_fine(tmp_path):
 
 def _planned_study(tmp_path):
     """A study file with four spacings, and run files for three of them as its sweep would write."""
-    scene = default_curve_folder().parent / "scenes" / "calibration_helical.toml"
+    scene = Path(__file__).resolve().parents[1] / "studies" / "scenes" / "calibration_helical.toml"
     spec_folder = tmp_path / "studies"
     spec_folder.mkdir()
     (spec_folder / "spacing.toml").write_text(
@@ -247,7 +249,7 @@ def test_a_study_with_missing_runs_says_so_at_the_top_of_its_sections(tmp_path, 
     done, total, missing = build.missing_runs(study, spec_folder)
     assert (done, total) == (3, 4) and len(missing) == 1
     assert missing[0].startswith("Δp0 = 3.5 mm") and spec.runs[0].run_id in missing[0] and "log" in missing[0]
-    monkeypatch.setattr(build, "default_study_folder", lambda: spec_folder)
+    monkeypatch.chdir(tmp_path)  # the project folder: its studies/ is spec_folder
     page = build.build_report(folder, tmp_path / "report").read_text(encoding="utf-8")
     notice = "spacing: 3 of 4 runs complete; missing: Δp0 = 3.5 mm"
     for title in ("Summary", "Sensitivity to α and Δp0", "Speed vs accuracy", "Surface profiles along the bend"):
@@ -272,7 +274,7 @@ def test_the_report_header_cites_the_reference_paper_in_full_and_never_says_seed
                  "Numerical modelling of supercritical flow in circular conduit bends using SPH method",
                  "Journal of Hydrodynamics", "doi:10.1016/S1001-6058(16)60744-8"):
         assert part in REFERENCE_PAPER and part.replace('"', "&quot;") in head
-    # the limit-curve files' own notes (studies/curves/*.toml) are quoted as they are; everything the
+    # the limit-curve files' own notes (sphflow/data/curves/*.toml) are quoted as they are; everything the
     # report writes itself (captions, notes, headings) says "the reference paper"
     text = re.sub(r"<h3>Limit curves</h3>.*?<h2>", "<h2>", page, flags=re.S)
     text = re.sub(r'src="data:[^"]*"', "", text)

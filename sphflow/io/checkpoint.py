@@ -31,6 +31,7 @@ from datetime import datetime, timezone
 from functools import lru_cache
 from pathlib import Path
 
+from ..data import package_folder
 from .runfile import atomic_write, package_versions
 
 #: Bumped whenever what a checkpoint holds changes shape (2: a runner.RunState).
@@ -65,7 +66,7 @@ def source_digest() -> str:
     It is read when this module is imported (below), that is when a run is about to start, so
     that a source file edited while a long run goes on does not pass for the code it runs.
     """
-    return folder_digest(Path(__file__).resolve().parents[1])
+    return folder_digest(package_folder())
 
 
 def _header(run_id: str) -> dict:

@@ -1,7 +1,7 @@
 """Run files of the seed's 2D inflow test (``run_kind = "inflow_2d"``, seed section 1, Fig. 5).
 
 A channel_2d run is no conduit run: it has no sections, no flow class and no beta. What it
-measured (sphflow.verification_inflow) goes into its own layout, beside the conduit schema
+measured (sphflow.run.inflow_2d) goes into its own layout, beside the conduit schema
 in docs/run_file_schema.md, with the same global attributes, atomic write and completeness
 rule (sphflow.io.runfile.REQUIRED_BY_KIND):
 
@@ -42,7 +42,7 @@ INFLOW_RESULTS: dict[str, tuple[str, str]] = {
 
 
 def build_inflow_dataset(result, attrs: Mapping[str, Any], failure: str = "") -> xr.Dataset:
-    """The run dataset of one inflow test (an :class:`sphflow.verification_inflow.InflowResult`).
+    """The run dataset of one inflow test (an :class:`sphflow.run.inflow_2d.InflowResult`).
 
     ``attrs`` are the global attributes of sphflow.io.runfile (run_id, parameters, status,
     costs); ``run_kind``, the bounce rule and the settle time are added here.

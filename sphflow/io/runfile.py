@@ -28,6 +28,8 @@ import netCDF4
 import numpy as np
 import xarray as xr
 
+from ..data import package_folder
+
 from sphflow import __version__ as _SPHFLOW_VERSION
 from sphflow.diagnostics.classify import FLOW_CLASSES
 
@@ -412,12 +414,13 @@ def package_versions() -> dict[str, str]:
 
 @functools.lru_cache(maxsize=8)
 def git_commit(directory: str | os.PathLike | None = None) -> str:
-    """``git rev-parse HEAD`` of the checkout holding ``directory`` (default: this package).
+    """``git rev-parse HEAD`` of the checkout holding ``directory`` (default: the installed package's
+    folder, which an editable install keeps in its checkout).
 
     "unknown" when it is not a git checkout or git is missing. Cached: a study writes many
     files from one process, and the code does not change under a running process.
     """
-    directory = Path(directory) if directory is not None else Path(__file__).resolve().parent
+    directory = Path(directory) if directory is not None else package_folder()
     try:
         done = subprocess.run(["git", "rev-parse", "HEAD"], cwd=directory, capture_output=True,
                               text=True, timeout=10, check=False)

@@ -25,7 +25,9 @@ import pandas as pd
 from .. import __version__
 from ..io.inflow_runfile import snapshots_of
 from ..io.runfile import CONDUIT, INFLOW_2D
-from ..limit_curves import BendGeometry, CurveFileError, default_curve_folder, load_curve
+from ..data import curve_folder
+from ..project import studies_folder
+from .limit_curves import BendGeometry, CurveFileError, load_curve
 from . import accuracy, cost_accuracy, inflow, onset_map, profiles, provenance, sensitivity, stability, wave_angle
 from .collect import (FROUDE_KEYS, H0_KEYS, Study, all_runs, bend_geometry_of, first_present, flow_class_name,
                       load_results)
@@ -75,15 +77,10 @@ def _geometries(rows: pd.DataFrame) -> list[BendGeometry]:
     return [BendGeometry(*g) for g in sorted(found)]
 
 
-def default_study_folder() -> Path:
-    """``studies`` of the repository this package sits in: where a study's own file is."""
-    return Path(__file__).resolve().parents[2] / "studies"
-
-
-def missing_runs(study: Study, study_folder: Path | None = None) -> tuple[int, int, list[str]] | None:
+def missing_runs(study: Study, study_folder: Path) -> tuple[int, int, list[str]] | None:
     """(complete, planned, what is missing) for a study whose file lists its runs, else None.
 
-    The study's file is ``<study_folder>/<name>.toml`` (default: the repository's ``studies``)
+    The study's file is ``<study_folder>/<name>.toml`` (the project's ``studies``, sphflow.project)
     when it names the same study and at least one complete run of the study is one of its runs
     (same run_id), so that an unrelated folder of that name is never measured against it; an
     onset search, whose runs its search decides, lists none. A planned run counts as complete
@@ -94,7 +91,7 @@ def missing_runs(study: Study, study_folder: Path | None = None) -> tuple[int, i
     """
     complete = study.table[study.table["status"] == "complete"]
     planned: list[tuple[str, str]] = []  # (run_id, what)
-    path = (study_folder or default_study_folder()) / f"{study.name}.toml"
+    path = study_folder / f"{study.name}.toml"
     spec = None
     if path.is_file():
         try:
@@ -134,11 +131,11 @@ def missing_runs(study: Study, study_folder: Path | None = None) -> tuple[int, i
     return total - len(planned), total, texts
 
 
-def _progress_notice(study: Study, repeat: bool = True) -> Paragraph | None:
+def _progress_notice(study: Study, study_folder: Path, repeat: bool = True) -> Paragraph | None:
     """'3 of 4 runs complete; missing: Δp0 = 3.5 mm ...' for a study with missing runs, at the top
     of each section it appears in. The Summary's is the warning (class "warn"); the repeats are
     drawn the same way (class "warn repeat") but are not warnings again."""
-    found = missing_runs(study)
+    found = missing_runs(study, study_folder)
     if not found or not found[2]:
         return None
     done, total, missing = found
@@ -149,7 +146,7 @@ def _progress_notice(study: Study, repeat: bool = True) -> Paragraph | None:
 # --------------------------------------------------------------------------- sections
 
 
-def _summary(studies: list[Study], runs: pd.DataFrame | None, tests: list[Study]) -> Section:
+def _summary(studies: list[Study], runs: pd.DataFrame | None, tests: list[Study], study_folder: Path) -> Section:
     sec = Section("Summary")
     for s in tests:
         complete = int((s.table["status"] == "complete").sum())
@@ -173,7 +170,7 @@ def _summary(studies: list[Study], runs: pd.DataFrame | None, tests: list[Study]
                if s.unreadable else "")
         sec.blocks.append(Paragraph(f"Study {s.name} ({s.folder}): {len(t)} runs, {complete} complete "
                                     f"({cls_text}); swept: {swept}{bad}."))
-        notice = _progress_notice(s, repeat=False)
+        notice = _progress_notice(s, study_folder, repeat=False)
         if notice is not None:
             sec.blocks.append(notice)
         for note in s.notes:
@@ -231,7 +228,7 @@ def _onset(studies: list[Study], runs: pd.DataFrame, curves, curve_problems, out
     return sec
 
 
-def _sensitivity(studies: list[Study], accs: dict, out: _Output) -> Section:
+def _sensitivity(studies: list[Study], accs: dict, out: _Output, study_folder: Path) -> Section:
     sec = Section("Sensitivity to α and Δp0")
     sec.blocks.append(Paragraph("As the reference paper's Tables 1-2 and Figs 9-12: one parameter varied, the others "
                                 "at the study's base value. The reference profile of CV(RMSE) is named in each "
@@ -243,7 +240,7 @@ def _sensitivity(studies: list[Study], accs: dict, out: _Output) -> Section:
         for axis in sensitivity.sensitivity_axes(s):
             any_axis = True
             sec.blocks.append(Heading(f"{s.name}: {sensitivity.AXES[axis]['symbol']}"))
-            notice = _progress_notice(s)
+            notice = _progress_notice(s, study_folder)
             if notice is not None:
                 sec.blocks.append(notice)
             sec.blocks.append(out.table(sensitivity.sensitivity_table(s, axis, accs[s.name])))
@@ -254,7 +251,7 @@ def _sensitivity(studies: list[Study], accs: dict, out: _Output) -> Section:
     return sec
 
 
-def _cost(studies: list[Study], accs: dict, out: _Output) -> Section:
+def _cost(studies: list[Study], accs: dict, out: _Output, study_folder: Path) -> Section:
     sec = Section("Speed vs accuracy")
     drawn = False
     for s in studies:
@@ -266,7 +263,7 @@ def _cost(studies: list[Study], accs: dict, out: _Output) -> Section:
             sec.blocks.append(Paragraph(f"{s.name}: no error measure (no CV(RMSE) and not the calibration case "
                                         "with a measured β), so no speed-vs-accuracy chart.", "warn"))
             continue
-        notice = _progress_notice(s)
+        notice = _progress_notice(s, study_folder)
         if notice is not None:
             sec.blocks.append(notice)
         for axis in axes:
@@ -375,7 +372,7 @@ def _helical_reason(ds) -> str:
         return ""
 
 
-def _profiles(studies: list[Study], out: _Output) -> Section:
+def _profiles(studies: list[Study], out: _Output, study_folder: Path) -> Section:
     sec = Section("Surface profiles along the bend")
     sec.blocks.append(Paragraph("As the reference paper's Fig. 8: steady-window mean surface elevation above the "
                                 "invert at the inner and outer wall of each bend section vs θ; the measured "
@@ -383,7 +380,7 @@ def _profiles(studies: list[Study], out: _Output) -> Section:
                                 "reference_profile). Panels are ordered by the swept parameter (α ascending, Δp0 "
                                 "from coarse to fine)."))
     for s in studies:
-        notice = _progress_notice(s)
+        notice = _progress_notice(s, study_folder)
         if notice is not None:
             sec.blocks.append(notice)
         without, drawable = [], []
@@ -553,11 +550,12 @@ class ReportWarning(UserWarning):
 
 
 def build_report(results_dir: str | Path, out_dir: str | Path | None = None,
-                 curves_dir: str | Path | None = None) -> Path:
+                 curves_dir: str | Path | None = None, project: str | Path | None = None) -> Path:
     """Regenerate every figure, table and report.html from ``results_dir``; returns the page's path.
 
-    ``curves_dir`` defaults to the repository's ``studies/curves``. Every warning the page
-    shows is also issued as a :class:`ReportWarning`. Raises
+    ``curves_dir`` defaults to the limit curves shipped with the package (sphflow/data/curves).
+    The studies' own files, which name the runs still missing, are read from ``<project>/studies``
+    (default: the current folder's, sphflow.project). Every warning the page shows is also issued as a :class:`ReportWarning`. Raises
     :class:`~sphflow.report.collect.ResultsError` naming the folder when there is nothing to read.
     """
     results_dir = Path(results_dir)
@@ -565,22 +563,23 @@ def build_report(results_dir: str | Path, out_dir: str | Path | None = None,
     studies = [s for s in everything if s.kind == CONDUIT]
     tests = [s for s in everything if s.kind == INFLOW_2D]
     out = _Output(Path(out_dir) if out_dir is not None else results_dir / "report")
+    study_folder = studies_folder(project)
     out.root.mkdir(parents=True, exist_ok=True)
     if studies:
         runs = _prepare(studies)
         accs = {s.name: accuracy.study_accuracy(s) for s in studies}
-        curves, curve_problems = _load_curves(Path(curves_dir) if curves_dir else default_curve_folder())
+        curves, curve_problems = _load_curves(Path(curves_dir) if curves_dir else curve_folder())
         sections = [
-            _summary(studies, runs, tests),
+            _summary(studies, runs, tests, study_folder),
             _onset(studies, runs, curves, curve_problems, out),
-            _sensitivity(studies, accs, out),
+            _sensitivity(studies, accs, out, study_folder),
             _wave_angle(studies, out),
-            _cost(studies, accs, out),
+            _cost(studies, accs, out, study_folder),
             _stability(runs, out, studies),
-            _profiles(studies, out),
+            _profiles(studies, out, study_folder),
         ]
     else:
-        sections = [_summary([], None, tests)]
+        sections = [_summary([], None, tests, study_folder)]
     sections += [_inflow(results_dir, studies, tests, out), _provenance(all_runs(everything), out)]
     for sec in sections:
         for block in sec.blocks:

@@ -1,4 +1,4 @@
-"""The ``report`` subcommand: ``sphflow report RESULTS_DIR [--out DIR] [--curves DIR]``.
+"""The ``report`` subcommand: ``sphflow report RESULTS_DIR [--out DIR] [--curves DIR] [--root DIR]``.
 
 The lead wires it into ``sphflow/cli.py`` with ``add_subcommand(subparsers)``; the handler
 returns an exit code (0 ok, 2 when the results folder is missing, empty or unreadable, --out
@@ -13,21 +13,27 @@ import sys
 import warnings
 from pathlib import Path
 
+from ..project import add_root_option
 
-def _report(args) -> int:
+
+def report_command(results_dir, out_dir=None, curves=None, root=None) -> int:
+    """``sphflow report``: build the report of ``results_dir`` (into ``out_dir``, default
+    RESULTS_DIR/report; limit curves from ``curves``, default the shipped ones; the project's
+    study files from ``root``/studies, default the current folder's), print where it went and
+    its warnings; returns the exit code. ``sphflow pipeline`` ends with it."""
     from ..outdir import check_out_dir
     from . import build
     from .collect import ResultsError
 
-    if args.curves is not None and not Path(args.curves).is_dir():
-        print(f"sphflow report: error: {args.curves}: limit-curve folder does not exist", file=sys.stderr)
+    if curves is not None and not Path(curves).is_dir():
+        print(f"sphflow report: error: {curves}: limit-curve folder does not exist", file=sys.stderr)
         return 2
-    out = args.out if args.out is not None else Path(args.results_dir) / "report"
+    out = out_dir if out_dir is not None else Path(results_dir) / "report"
     try:
         check_out_dir(out, create=False)  # a file, under a file, no permission: before anything is read
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", build.ReportWarning)
-            page = build.build_report(args.results_dir, args.out, args.curves)
+            page = build.build_report(results_dir, out_dir, curves, root)
     except (ResultsError, ValueError) as err:
         print(f"sphflow report: error: {err}", file=sys.stderr)
         return 2
@@ -45,6 +51,10 @@ def _report(args) -> int:
     return 0
 
 
+def _report(args) -> int:
+    return report_command(args.results_dir, args.out, args.curves, args.root)
+
+
 def add_subcommand(subparsers) -> argparse.ArgumentParser:
     """Register ``report`` on an ``argparse`` subparsers object; returns the new parser."""
     parser = subparsers.add_parser(
@@ -54,7 +64,8 @@ def add_subcommand(subparsers) -> argparse.ArgumentParser:
                     "Never runs a simulation.")
     parser.add_argument("results_dir", metavar="RESULTS_DIR", help="a study folder or a parent of study folders")
     parser.add_argument("--out", default=None, help="output folder (default: RESULTS_DIR/report)")
-    parser.add_argument("--curves", default=None, help="limit-curve folder (default: studies/curves)")
+    parser.add_argument("--curves", default=None, help="limit-curve folder (default: the curves shipped with sphflow, sphflow/data/curves)")
+    add_root_option(parser)
     parser.set_defaults(func=_report)
     return parser
 

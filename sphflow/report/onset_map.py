@@ -23,7 +23,7 @@ blended into one curve.
 The reference paper's experiment (h0/D = 0.6, Fr0 = 2.28: helical, β = 22.5°) is drawn as a
 measurement on every map whose runs are in its bend (D = 0.15 m, R/D = 3, Θ = 45°).
 
-Limit curves come from ``studies/curves/*.toml`` (:mod:`sphflow.limit_curves`). A curve
+Limit curves come from ``sphflow/data/curves/*.toml`` (:mod:`sphflow.report.limit_curves`). A curve
 whose data is not filled in is no legend entry: the caption names it, with its citation.
 The Knapp-Ippen screening curve is evaluated for every distinct bend geometry (D, R, Θ)
 among the runs. The legend sits below the axes, so the map keeps the figure's width.
@@ -40,7 +40,7 @@ from matplotlib.lines import Line2D
 from matplotlib.path import Path as MplPath
 
 from ..hydraulics import measured_froude_number
-from ..limit_curves import BendGeometry, LimitCurve
+from .limit_curves import BendGeometry, LimitCurve
 from .collect import GEOMETRY_KEYS, first_present
 from .figures import CLASS_STYLE, EXPERIMENT, new_figure, save_figure
 from .tables import Column, Table

@@ -2,7 +2,7 @@
 
 The reference paper (its Fig. 14) compares its SPH onset boundary with regression curves derived from
 experiments. Those curves are data, not code: each lives in a TOML file under
-``studies/curves/`` together with the citation it comes from, so that a curve is never
+``sphflow/data/curves/`` (shipped with the package) together with the citation it comes from, so that a curve is never
 drawn without its source and nobody has to edit Python to add one.
 
 File format (one curve per file)::
@@ -50,7 +50,7 @@ from typing import Sequence
 
 import numpy as np
 
-from . import hydraulics
+from .. import hydraulics
 
 KINDS = ("formula", "points", "screening")
 FAMILIES = ("polynomial", "power_law")
@@ -303,10 +303,4 @@ def load_curves(folder: str | Path) -> list[LimitCurve]:
     return [load_curve(p) for p in sorted(folder.glob("*.toml"))]
 
 
-def default_curve_folder() -> Path:
-    """``studies/curves`` of the repository this package sits in."""
-    return Path(__file__).resolve().parent.parent / "studies" / "curves"
-
-
-__all__ = ["KINDS", "FAMILIES", "CurveFileError", "BendGeometry", "LimitCurve", "load_curve", "load_curves",
-           "default_curve_folder"]
+__all__ = ["KINDS", "FAMILIES", "CurveFileError", "BendGeometry", "LimitCurve", "load_curve", "load_curves"]
