@@ -9,122 +9,41 @@ import json
 import sys
 from pathlib import Path
 
+from .project import add_root_option
 from .study.cli import add_checkpoint_option, add_execution_options, check_checkpoint_every
 from .study.cli import add_subcommand as add_sweep_subcommand
 
-CHECKS = ("dam_break", "hydrostatic", "inflow_2d")
+
+def _check_dam_break(args, out: Path) -> None:
+    from .checks import dam_break
+
+    dam_break.check(out, args.divisions, args.alpha)
+
+
+def _check_hydrostatic(args, out: Path) -> None:
+    from .checks import hydrostatic
+
+    hydrostatic.check(out, args.dims)
+
+
+def _check_inflow_2d(args, out: Path) -> None:
+    from .checks import inflow_2d
+
+    inflow_2d.check(out, args.dp)
+
+
+#: ``sphflow check NAME``: each check's options handed to its module's ``check`` (sphflow.checks),
+#: which refuses what does not fit this machine's memory before building anything.
+CHECKS = {"dam_break": _check_dam_break, "hydrostatic": _check_hydrostatic, "inflow_2d": _check_inflow_2d}
 
 
 def _check(args) -> int:
-    from . import verification
-
     for divisions in args.divisions:
         if divisions < 4:
             raise ValueError(f"--divisions = {divisions} is out of range: allowed >= 4")
     if len(set(args.divisions)) != len(args.divisions):
         raise ValueError(f"--divisions = {' '.join(map(str, args.divisions))} repeats a spacing: give each once")
-    _check_fits(args)
-    out = Path(args.out) / args.case
-    if args.case == "inflow_2d":
-        from . import verification_inflow as vi
-
-        dp = args.dp
-        results = [vi.run_inflow_2d(off, dp=dp) for off in (1.0, 1.5, 2.0)]
-        paths = vi.plot_inflow(results, out) + [p for r in results for p in vi.save_snapshots(r, out)]
-        print(f"2D inflow test (seed Fig. 5), dp = {dp} m, column 0.05 m at 2 m/s:")
-        for r in results:
-            depths = ", ".join(f"{d:.4f}" for d in r.mean_depths)
-            print(f"  delta_z = {r.offset_dp:g} dp: {r.mean_bouncing:6.1f} particles bouncing (v_z > "
-                  f"{vi.BOUNCE_SPEED_SHARE:g} V); depth at 1/4, 1/2, 3/4 of the channel {depths} m; "
-                  f"{r.wall_seconds:.0f} s")
-        for p in paths:
-            print(f"wrote {p}")
-        return 0
-    if args.case == "dam_break":
-        return _check_dam_break(args, out)
-    else:
-        result = verification.run_hydrostatic_tank(dims=args.dims)
-        paths = verification.write_hydrostatic_report(result, out)
-        print(f"hydrostatic tank {args.dims}D: mean relative pressure error in the lower half "
-              f"{result.mean_relative_error:.2%}; fluid particles {result.fluid_before} -> {result.fluid_after}; "
-              f"crossed walls {result.crossed_walls}")
-    for p in paths:
-        print(f"wrote {p}")
-    return 0
-
-
-def _check_fits(args) -> None:
-    """The check's scenes fit in this machine's memory (sphflow.memory), before any is built."""
-    from .config import NumericsConfig, RunConfig, TimeConfig, validate
-    from .memory import MemoryRefusal, available_memory, check_memory
-
-    available = available_memory()
-    if args.case == "dam_break":
-        from .scenes import DamBreak2D
-
-        scene = DamBreak2D()
-        for divisions in args.divisions:
-            dp = scene.column_width / divisions
-            config = RunConfig(scene=scene, numerics=NumericsConfig(dp=dp, alpha=args.alpha),
-                               time=TimeConfig(t_end=1.0))
-            try:
-                check_memory(config, f"sphflow check dam_break --divisions {divisions}", available, parameter="dp")
-            except MemoryRefusal as err:
-                raise MemoryRefusal(f"{err} (dp = L/divisions with L = {scene.column_width} m: --divisions "
-                                    f"= {divisions} is out of range for this machine)") from None
-    elif args.case == "inflow_2d":
-        from .scenes import Channel2D
-
-        if not (args.dp > 0):
-            raise ValueError(f"--dp = {args.dp!r} is out of range: allowed > 0 m")
-        for offset in (1.0, 1.5, 2.0):  # the test's three channels, one after another
-            config = validate(RunConfig(scene=Channel2D(length=0.3, buffer_offset_dp=offset),
-                                        numerics=NumericsConfig(dp=args.dp, alpha=0.0),
-                                        time=TimeConfig(t_end=0.25, output_interval=0.01)))
-            check_memory(config, "sphflow check inflow_2d", available, parameter="--dp")
-
-
-def _check_dam_break(args, out: Path) -> int:
-    """One spacing: front history and comparisons in OUT/dam_break. Several: each in
-    OUT/dam_break/L<d>, plus the convergence table, the summary and the picture in OUT/dam_break.
-    The front is compared with DualSPHysics 5.0 at the same spacing (L/20, L/40, L/80) and,
-    as a reported figure, with Koshizuka & Oka's measurement."""
-    from . import verification
-
-    lo, hi = verification.PEER_T_RANGE
-    results, paths = [], []
-    for divisions in args.divisions:
-        result = verification.run_dam_break(divisions=divisions, alpha=args.alpha)
-        folder = out if len(args.divisions) == 1 else out / f"L{divisions}"
-        paths += verification.write_dam_break_report(result, folder)
-        print(f"2D dam break (Koshizuka & Oka 1996), dp = L/{divisions}, alpha = {args.alpha}: "
-              f"{result.particles} particles, {result.steps} steps, {result.wall_seconds:.1f} s")
-        peer = verification.peer_comparison(result)
-        if peer is None:
-            print(f"  DualSPHysics 5.0: no run at L/{divisions} (it has L/20, L/40 and L/80)")
-        else:
-            note = "" if args.alpha == 0.1 else f" (its run has alpha = 0.1, this one {args.alpha})"
-            worst = peer["relative_error"].abs().idxmax()
-            print(f"  max |error| against DualSPHysics 5.0 for {lo:g} <= T <= {hi:g}: "
-                  f"{abs(peer['relative_error'][worst]):.2%} (at T = {peer['T'][worst]:.2f}){note}")
-        print(f"  against the experiment (reported; both codes lead it): {result.error_at():+.1%} at "
-              f"T = {verification.LEAD_T}; max |error| for T <= 2: {result.max_relative_error(2.0):.1%}, "
-              f"for T <= 3: {result.max_relative_error(3.0):.1%}")
-        results.append(result)
-    number = lambda v: f"{v:.3f}"
-    if len(results) == 1:
-        print(results[0].comparison.to_string(index=False, float_format=number))
-    else:
-        table, gaps = verification.dam_break_convergence(results)
-        paths += verification.write_dam_break_convergence(results, out)
-        print(table.to_string(index=False, float_format=number))
-        print("successive spacings (largest difference of the front histories, observed order):")
-        print(gaps.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    summary = verification.dam_break_summary(results)
-    print("per spacing: against DualSPHysics 5.0 (peer_*) and the experiment (experiment_*):")
-    print(summary.drop(columns=["dp_m", "alpha"]).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    for p in paths:
-        print(f"wrote {p}")
+    CHECKS[args.case](args, Path(args.out) / args.case)
     return 0
 
 
@@ -258,7 +177,7 @@ def _pipeline(args) -> int:
 
 
 def _bench(args) -> int:
-    from . import bench
+    from .checks import bench
 
     bench.main(dp=args.dp, steps=args.steps, json_path=args.json, threads=args.threads,
                pair_loop=args.pair_loop, compare=args.compare, scaling=args.scaling,
@@ -286,12 +205,14 @@ def build_parser() -> argparse.ArgumentParser:
                               description="Sweep every study of pipelines/NAME.toml (each as sphflow sweep would, "
                                           "with the options below), then build one report. All study files are "
                                           "checked before the first run starts.")
-    pipeline.add_argument("name", help="quick, paper, or a pipeline TOML path")
+    pipeline.add_argument("name", help="quick, workstation, paper (pipelines/NAME.toml of the project folder), "
+                                       "or a pipeline TOML path")
+    add_root_option(pipeline)
     add_execution_options(pipeline)
     pipeline.set_defaults(func=_pipeline)
 
     check = sub.add_parser("check", help="run a verification scene against its reference and write a picture")
-    check.add_argument("case", choices=CHECKS)
+    check.add_argument("case", choices=list(CHECKS))
     check.add_argument("--out", default="results/check", help="output folder (default: results/check)")
     check.add_argument("--divisions", type=int, nargs="+", default=[20], metavar="D",
                        help="dam break: dp = L / D (default 20); several, e.g. 10 20 40, also write a "

@@ -2,27 +2,34 @@
 
     [pipeline]
     name = "quick"
-    studies = ["studies/quick.toml"]      # relative to the repository root (the file's parent's parent)
+    studies = ["studies/quick.toml"]      # relative to the project folder (the file's parent's parent)
     inflow_check_dp = 0.001               # optional: also run the seed's 2D inflow test
 
-Each study is swept with the same code as ``sphflow sweep`` (finished runs are kept, so a
-pipeline resumes), then ``sphflow report`` builds one report over the results folder.
+A pipeline named without ``.toml`` is ``pipelines/NAME.toml`` of the project folder (the
+current folder, or ``--root``; sphflow.project). Each study is swept with the same code as
+``sphflow sweep`` (finished runs are kept, so a pipeline resumes), then the 2D inflow check
+when asked for, then one report over the results folder, each called as a function.
 """
 
 from __future__ import annotations
 
+import sys
 import tomllib
+from argparse import Namespace
 from pathlib import Path
 
 from .config import ConfigError
+from .project import pipelines_folder
 
 KNOWN_KEYS = {"name", "studies", "inflow_check_dp"}
 
 
-def find_pipeline(name_or_path: str) -> Path:
+def find_pipeline(name_or_path: str, root: str | Path | None = None) -> Path:
+    """A pipeline file: ``name_or_path`` itself when it ends in .toml, else
+    ``<root>/pipelines/<name>.toml`` (``root`` default: the current folder)."""
     path = Path(name_or_path)
     if path.suffix != ".toml":
-        path = Path(__file__).resolve().parent.parent / "pipelines" / f"{name_or_path}.toml"
+        path = pipelines_folder(root) / f"{name_or_path}.toml"
     if not path.exists():
         raise ConfigError(f"pipeline {name_or_path!r}: {path} does not exist")
     return path
@@ -62,13 +69,11 @@ def run_pipeline(name_or_path: str, args) -> int:
     the same command resumes it. With ``--dry-run`` each study's plan is listed and nothing
     else happens.
     """
-    from argparse import Namespace
-
-    from .cli import main
+    from .report.cli import report_command
     from .study.cli import check_execution_options, run_sweep_command
     from .study.spec import load_study
 
-    spec = load_pipeline(find_pipeline(name_or_path))
+    spec = load_pipeline(find_pipeline(name_or_path, args.root))
     check_execution_options(args)
     studies = [(path, load_study(path)) for path in spec["studies"]]
     out_dir = Path(args.out)
@@ -96,6 +101,12 @@ def run_pipeline(name_or_path: str, args) -> int:
         return worst
     if dp:
         print(f"== pipeline {spec['name']}: 2D inflow test at dp = {dp} m", flush=True)
-        worst = max(worst, main(["check", "inflow_2d", "--dp", str(dp), "--out", str(out_dir / "check")]))
+        from .checks import inflow_2d
+
+        try:
+            inflow_2d.check(out_dir / "check" / "inflow_2d", dp)
+        except ValueError as err:  # as ``sphflow check`` reports it; the report is built all the same
+            print(f"sphflow: error: {err}", file=sys.stderr)
+            worst = max(worst, 2)
     print(f"== pipeline {spec['name']}: report over {target}", flush=True)
-    return max(worst, main(["report", str(target)]))
+    return max(worst, report_command(target, root=args.root))

@@ -277,10 +277,10 @@ def run_one(config: RunConfig, run_path, log_path=None, reference_profile=None,
     Ctrl-C and SIGTERM stop the run at the end of a step, after a checkpoint (_StopSignals).
 
     A channel_2d configuration (the seed's 2D inflow test) is run by
-    :func:`sphflow.inflow_runner.run_inflow_one` instead, which returns "stable" or "unstable".
+    :func:`sphflow.run.inflow_2d.run_inflow_one` instead, which returns "stable" or "unstable".
     """
     if is_inflow_test(config):
-        from .inflow_runner import run_inflow_one
+        from .run.inflow_2d import run_inflow_one
 
         return run_inflow_one(config, run_path, log_path, reference_profile, progress, allow_unsafe, gauge_cache,
                               checkpoint_every, resume)

@@ -197,7 +197,7 @@ def test_device_sort_pieces_scan_and_stabilise():
 def test_bench_figures_name_the_backend_and_device(capsys):
     """``sphflow bench --backend cuda``: the CPU bench's figures plus the device (the simulator
     here), on a scene small enough for the simulator; --compare-backends is one comparison."""
-    from sphflow import bench
+    from sphflow.checks import bench
 
     fig = bench.time_steps(bench.settled_simulation(0.06, 0.0, backend="cuda"), steps=1)
     assert fig["backend"] == "cuda" and fig["pair_loop"] == "gather" and "simulator" in fig["device"].lower()

@@ -1,5 +1,5 @@
 """2D dam break of Koshizuka & Oka (1996) against a peer code, DualSPHysics 5.0, run on the same
-set-up (studies/data/dam_break_dualsphysics5_ko1996.csv; its header gives every setting).
+set-up (sphflow/data/reference/dam_break_dualsphysics5_ko1996.csv; its header gives every setting).
 
 Asserted: sphflow's surge front is within 3% of DualSPHysics's at the same spacing for
 0.3 <= T <= 3 (relative error (Z_sph - Z_peer) / Z_peer on the peer's times), at L/20 and L/40
@@ -44,7 +44,7 @@ import math
 import numpy as np
 import pytest
 
-from sphflow.verification import (
+from sphflow.checks.dam_break import (
     PEER_TOLERANCE,
     dam_break_convergence,
     dam_break_summary,

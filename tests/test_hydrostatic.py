@@ -9,7 +9,7 @@ may be lost and every particle keeps its mass.
 
 import pytest
 
-from sphflow.verification import run_hydrostatic_tank
+from sphflow.checks.hydrostatic import run_hydrostatic_tank
 
 
 @pytest.mark.parametrize("dims, dp, t_end", [(2, 0.004, 0.5), (3, 0.01, 0.3)])

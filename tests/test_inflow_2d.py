@@ -11,7 +11,7 @@ falls by delta_z - dp and spreads, and two lattice rows at this spacing are 10% 
 import numpy as np
 import pytest
 
-from sphflow.verification_inflow import run_inflow_2d
+from sphflow.checks.inflow_2d import run_inflow_2d
 
 
 @pytest.fixture(scope="module")

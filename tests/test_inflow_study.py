@@ -20,7 +20,7 @@ from sphflow.io.inflow_runfile import build_inflow_dataset
 from sphflow.io.runfile import INFLOW_2D, run_file_status, write_run_file
 from sphflow.study.resume import read_flow_class
 from sphflow.study.spec import StudyError, load_study
-from sphflow.verification_inflow import InflowResult
+from sphflow.run.inflow_2d import InflowResult
 
 SCENE = """
 [scene]

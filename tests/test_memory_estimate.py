@@ -24,7 +24,7 @@ from pathlib import Path
 import pytest
 
 from sphflow import memory
-from sphflow.bench import bench_config
+from sphflow.checks.bench import bench_config
 from sphflow.cli import main
 from sphflow.config import NumericsConfig, RunConfig, TimeConfig
 from sphflow.memory import Available, MemoryRefusal, check_memory, estimate_memory, fitting_dp

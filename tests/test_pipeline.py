@@ -8,6 +8,7 @@ pipeline. The real quick pipeline is the README's main job and CI's smoke test o
 from __future__ import annotations
 
 import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -15,6 +16,8 @@ from sphflow.cli import main
 from test_study_fakes import fake_run  # noqa: F401  (importable by the run-function option)
 from test_study_sweep import calls, setup_fakes
 from test_study_spec import TWO_CASES as TWO, write_study
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def write_pipeline(root, studies, name="p"):
@@ -101,7 +104,8 @@ def test_ctrl_c_stops_the_whole_pipeline(tmp_path, monkeypatch, capsys):
 
 
 @pytest.mark.parametrize("name", ["quick", "workstation", "paper"])
-def test_shipped_pipelines_plan_without_error(name, capsys):
+def test_shipped_pipelines_plan_without_error(name, capsys, monkeypatch):
+    monkeypatch.chdir(REPO)  # a pipeline named without .toml is pipelines/NAME.toml of the current folder
     assert main(["pipeline", name, "--dry-run", "--executor", "serial"]) == 0
     text = capsys.readouterr().out
     assert "would then build the report" in text
@@ -118,3 +122,46 @@ def test_dry_run_total_counts_a_run_shared_by_two_studies_once(tmp_path, monkeyp
     text = capsys.readouterr().out
     assert "t: 2 run(s) to compute" in text and "v: 2 run(s) to compute" in text
     assert "in all, each shared run counted once: 2 run(s) to compute" in text
+
+
+def test_a_pipeline_name_is_looked_up_in_the_project_folder(tmp_path, monkeypatch, capsys):
+    """pipelines/NAME.toml of the current folder, or of --root: never of the package's location."""
+    setup_fakes(monkeypatch, tmp_path)
+    two_studies(tmp_path)
+    write_pipeline(tmp_path, ["a.toml"], name="mine")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    options = ["--dry-run", "--executor", "serial", "--out", str(tmp_path / "results")]
+    assert main(["pipeline", "mine", *options]) == 2
+    assert f"{elsewhere / 'pipelines' / 'mine.toml'} does not exist" in capsys.readouterr().err
+    assert main(["pipeline", "mine", "--root", str(tmp_path), *options]) == 0
+    assert "would then build the report" in capsys.readouterr().out
+    monkeypatch.chdir(tmp_path)
+    assert main(["pipeline", "mine", *options]) == 0
+
+
+def test_the_inflow_check_and_the_report_are_called_as_functions(tmp_path, monkeypatch, capsys):
+    """inflow_check_dp: the 2D inflow check's function runs into RESULTS/check/inflow_2d, and an
+    error it raises is printed as `sphflow check` prints it, with the report still built."""
+    from sphflow.checks import inflow_2d
+
+    ledger = setup_fakes(monkeypatch, tmp_path)
+    two_studies(tmp_path)
+    path = write_pipeline(tmp_path, ["a.toml"])
+    path.write_text(path.read_text() + "inflow_check_dp = 0.004\n")
+    seen = []
+    monkeypatch.setattr(inflow_2d, "check", lambda out, dp: seen.append((out, dp)))
+    out = tmp_path / "results"
+    assert pipeline(path, out) == 0
+    assert seen == [(out / "check" / "inflow_2d", 0.004)] and len(calls(ledger)) == 2
+    assert (out / "t" / "report" / "report.html").is_file()
+
+    def refuse(out, dp):
+        raise ValueError(f"--dp = {dp} m is too fine for this machine's memory")
+
+    monkeypatch.setattr(inflow_2d, "check", refuse)
+    assert pipeline(path, out) == 2
+    captured = capsys.readouterr()
+    assert "sphflow: error: --dp = 0.004 m is too fine" in captured.err
+    assert f"report over {out / 't'}" in captured.out

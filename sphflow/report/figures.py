@@ -54,6 +54,11 @@ class SavedFigure:
     svg: Path
     caption: str
 
+    @property
+    def files(self) -> list[Path]:
+        """[png, svg]: what a command lists as written."""
+        return [self.png, self.svg]
+
 
 def new_figure(width: float = 6.4, height: float = 4.4, **kwargs):
     """A figure with constrained layout, so legends and labels never get cut off."""

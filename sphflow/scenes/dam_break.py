@@ -1,7 +1,7 @@
 """2D dam break of Koshizuka & Oka (1996): a column L x 2L at one end of a dry tank 4L long.
 
 Reference: surge-front position Z = x_front/L against T = t sqrt(2 g / L), measured by
-Koshizuka & Oka (studies/data/dam_break_koshizuka_oka_1996.csv).
+Koshizuka & Oka (sphflow/data/reference/dam_break_koshizuka_oka_1996.csv).
 """
 
 from __future__ import annotations

@@ -45,10 +45,11 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from .config import BACKENDS, FluidConfig, NumericsConfig, RunConfig, TimeConfig, check_backend, validate
-from .memory import check_memory
-from .scenes import DamBreakObstacle
-from .sph.simulation import Simulation
+from ..config import BACKENDS, FluidConfig, NumericsConfig, RunConfig, TimeConfig, check_backend, validate
+from ..memory import check_memory
+from ..scenes import DamBreakObstacle
+from ..sph.backend import new_simulation
+from ..sph.simulation import Simulation
 
 DEFAULT_DP = 0.0125
 DEFAULT_STEPS = 100
@@ -129,8 +130,8 @@ def settled_simulation(dp: float, settle: float, pair_loop: str = "symmetric",
     WARMUP_STEPS, which absorb compilation), and what the figures say about the scene."""
     config = bench_config(dp, copies, backend)
     setup = config.scene.build(config)
-    sim = Simulation(setup.state, setup.domain_lo, setup.domain_hi, setup.dims, config.fluid, config.numerics,
-                     pair_loop=pair_loop)
+    sim = new_simulation(setup.state, setup.domain_lo, setup.domain_hi, setup.dims, config.fluid, config.numerics,
+                         pair_loop=pair_loop)
     while sim.steps < WARMUP_STEPS or sim.time < settle:
         sim.step()
     scene_info = {"scene": config.scene.name, "dp_m": dp, "copies": int(copies),
@@ -298,7 +299,7 @@ def _device(sim) -> str:
     """The GPU's name for the CUDA backend, "cpu" otherwise."""
     if sim.backend != "cuda":
         return "cpu"
-    from .sph.cuda_backend import device_name
+    from ..sph.cuda_backend import device_name
 
     return device_name()
 

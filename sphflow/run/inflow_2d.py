@@ -1,7 +1,8 @@
-"""The seed's 2D inflow test (section 1, Fig. 5): how delta_z changes bouncing at the inflow.
+"""The 2D inflow run kind: the seed's inflow test (section 1, Fig. 5) run as a study's run.
 
-A buffer column (0.05 m deep, 2 m/s) enters over a bottom of dynamic boundary particles at
-delta_z = buffer_offset_dp * dp above the first wall layer. Measured, once the front has left
+How delta_z changes bouncing at the inflow. A buffer column (0.05 m deep, 2 m/s) enters over
+a bottom of dynamic boundary particles at delta_z = buffer_offset_dp * dp above the first wall
+layer. Measured, once the front has left
 the channel (t >= ``settle_time``):
 
 - bouncing: the mean number of fluid particles moving upward faster than BOUNCE_SPEED_SHARE of
@@ -11,28 +12,41 @@ the channel (t >= ``settle_time``):
 - the smallest distance from fluid to the first wall layer, in dp (the seed reports the fluid
   kept about 2 dp away from the boundary particles in every case).
 
-``sphflow check inflow_2d`` saves the particles when the front is half-way down the channel
-and at the end as ``inflow_snapshot_<offset>_early.npz`` and ``inflow_snapshot_<offset>.npz``
-(x, z [m], kind int8: 0 fluid, 1 wall, 2 buffer; delta_z_over_dp; time [s]) for the report's
-Fig. 5-style picture. :func:`simulate_inflow` is the test itself, which a study's run
-(sphflow.inflow_runner) files as an ``inflow_2d`` run file instead.
+:func:`simulate_inflow` runs a channel_2d configuration and measures it; :func:`run_inflow_one`
+is one run of a study end to end: simulate, measure, write the run file (the ``inflow_2d``
+kind, sphflow.io.inflow_runfile). :func:`sphflow.runner.run_one` hands a channel_2d
+configuration here, so a study of the inflow test (studies/inflow_2d.toml) is swept, resumed
+and aggregated like any other study. These runs take minutes, so they write no checkpoint: a
+run that is stopped starts again from t = 0, and its file is written atomically at the end, so
+a stopped run leaves no file. A numerical failure is a result: the file is written with
+``numerically_failed = 1`` and the reason. ``sphflow check inflow_2d`` (sphflow.checks.inflow_2d)
+runs the same measurement on the test's three fixed channels.
 """
 
 from __future__ import annotations
 
+import json
+import math
+import sys
+import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numba
 import numpy as np
 
-from .api import build_simulation
-from .config import NumericsConfig, RunConfig, TimeConfig
-from .diagnostics.sections import colour_profile
-from .scenes.channel_2d import Channel2D
-from .sph.kernels import kernel_sigma
-from .sph.simulation import NumericalFailure
-from .sph.state import FLUID, GONE
+from ..api import build_simulation
+from ..config import RunConfig, run_id, to_dict, validate
+from ..diagnostics.sections import colour_profile
+from ..io.inflow_runfile import build_inflow_dataset
+from ..io.runfile import write_run_file
+from ..io.runlog import RunLog
+from ..scenes.channel_2d import Channel2D
+from ..sph.kernels import kernel_sigma
+from ..sph.simulation import NumericalFailure
+from ..sph.state import FLUID, GONE
 
+#: A fluid particle moving upward faster than this share of the inflow velocity counts as bouncing.
 BOUNCE_SPEED_SHARE = 0.1
 
 
@@ -76,14 +90,6 @@ class InflowResult:
         """Smallest fluid-to-first-wall-layer distance once settled [dp]."""
         gaps = self.min_gap_dp[self.settled()]
         return float(np.nanmin(gaps)) if np.isfinite(gaps).any() else float("nan")
-
-
-def run_inflow_2d(offset_dp: float, dp: float = 0.0025, length: float = 0.3, t_end: float = 0.25,
-                  sample_interval: float = 0.01) -> InflowResult:
-    scene = Channel2D(length=length, buffer_offset_dp=offset_dp)
-    config = RunConfig(scene=scene, numerics=NumericsConfig(dp=dp, alpha=0.0),
-                       time=TimeConfig(t_end=t_end, output_interval=sample_interval))
-    return simulate_inflow(config)
 
 
 def simulate_inflow(config: RunConfig, stop=None) -> InflowResult:
@@ -150,38 +156,49 @@ def _particles(st, offset_dp: float, time: float) -> dict:
             "delta_z_over_dp": offset_dp, "time": time}
 
 
-def save_snapshots(result: InflowResult, folder) -> list[Path]:
-    """The end snapshot as ``inflow_snapshot_<offset>.npz`` and, when the run got that far, the
-    half-way one as ``inflow_snapshot_<offset>_early.npz`` (the report's two Fig. 5 rows)."""
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for suffix, snap in (("_early", result.early_snapshot), ("", result.snapshot)):
-        if snap:
-            paths.append(folder / f"inflow_snapshot_{result.offset_dp:g}{suffix}.npz")
-            np.savez_compressed(paths[-1], **snap)
-    return paths
+def run_inflow_one(config: RunConfig, run_path, log_path=None, reference_profile=None, progress: bool = False,
+                   allow_unsafe=(), gauge_cache=None, checkpoint_every: float = 0.0, resume: bool = True) -> str:
+    """Run a channel_2d ``config``, write its run file at ``run_path``; returns "stable" or
+    "unstable" (a numerical failure). The keywords after ``log_path`` are those of run_one;
+    a channel has no reference profile, gauge cache or checkpoint, so they are accepted and
+    not used."""
+    validate(config, allow_unsafe=allow_unsafe)
+    run_path = Path(run_path)
+    rid = run_id(config)
+    log = RunLog(log_path) if log_path is not None else None
+    t_end = config.time.t_end
+    scene = config.scene
+    if log:
+        log.write(f"run {rid} started: 2D inflow test, dp = {config.numerics.dp} m, delta_z = "
+                  f"{scene.buffer_offset_dp:g} dp, t_end = {t_end} s, {numba.get_num_threads()} numba threads")
+
+    def stop(sim) -> bool:
+        if log:
+            log.update(sim, t_end)
+        return False
+
+    started = _time.perf_counter()
+    result = simulate_inflow(config, stop=stop)
+    wall = _time.perf_counter() - started
+    attrs = {
+        "run_id": rid, "parameters": to_dict(config), "status": "complete", "wall_time_s": wall,
+        "steps": result.steps, "particles": result.particles, "particle_steps": result.particle_steps,
+        "simulated_time_s": float(result.snapshot.get("time", math.nan)),
+        "title": f"sphflow run {rid}: 2D inflow test (channel_2d)",
+        "bounce_speed_m_s": BOUNCE_SPEED_SHARE * scene.velocity,
+        "allow_unsafe": json.dumps(list(allow_unsafe)),
+    }
+    ds = build_inflow_dataset(result, attrs, failure=result.failure)
+    write_run_file(ds, run_path)
+    outcome = "unstable" if result.failure else "stable"
+    if log:
+        summary = {"run_id": rid, "wall_time_s": wall, "steps": result.steps, "simulated_time_s":
+                   attrs["simulated_time_s"], "failure_reason": result.failure,
+                   **{name: float(ds[name]) for name in ("mean_bouncing", "smallest_gap_dp", "depth_mid")}}
+        log.finish(summary, outcome)
+    if progress:
+        print(f"sphflow: inflow run {rid}: {float(ds['mean_bouncing']):.1f} particles bouncing", file=sys.stderr)
+    return outcome
 
 
-def plot_inflow(results: list[InflowResult], folder) -> list[Path]:
-    """Fig. 5-style picture: the particles near the inflow for each delta_z."""
-    from .verification import _pyplot, _save_figure
-
-    plt = _pyplot()
-    fig, axes = plt.subplots(len(results), 1, figsize=(8, 2.2 * len(results)), sharex=True, squeeze=False)
-    colours = {0: "tab:blue", 1: "0.3", 2: "tab:orange"}
-    for ax, res in zip(axes[:, 0], results):
-        snap = res.snapshot
-        for kind, colour in colours.items():
-            sel = (snap["kind"] == kind) & (snap["x"] < 0.12) & (snap["x"] > -0.03)
-            ax.scatter(snap["x"][sel], snap["z"][sel], s=2, c=colour, linewidths=0)
-        ax.set_ylim(-0.01, 0.07)
-        ax.set_aspect("equal")
-        ax.set_ylabel("z [m]")
-        ax.set_title(f"delta_z = {res.offset_dp:g} dp: {res.mean_bouncing:.1f} particles bouncing "
-                     f"(v_z > {BOUNCE_SPEED_SHARE:g} V), t = {snap['time']:.2f} s", fontsize=9)
-    axes[-1, 0].set_xlabel("x [m] (inflow section at x = 0; fluid blue, walls grey, buffer orange)")
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    return _save_figure(fig, folder, "inflow_2d")
+__all__ = ["BOUNCE_SPEED_SHARE", "InflowResult", "simulate_inflow", "run_inflow_one"]

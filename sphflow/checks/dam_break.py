@@ -1,8 +1,9 @@
-"""Verification cases shared by the test-suite and ``sphflow check``.
+"""The Koshizuka & Oka (1996) dam break: ``sphflow check dam_break`` and tests/test_dam_break.py.
 
-Each function runs one scene against a reference it cannot be tuned to and returns the
-comparison as plain data. ``sphflow check NAME`` writes that data (CSV, resolved config) and a
-picture; the tests assert on it.
+A water column collapses on a dry floor; the surge front is compared with DualSPHysics 5.0 at
+the same spacing (a peer solution of the same model, asserted by the tests) and with the
+measurement (reported: both codes lead it). :func:`run_dam_break` returns the comparison as
+plain data, :func:`check` writes it (CSV, resolved config, a picture) and prints it.
 """
 
 from __future__ import annotations
@@ -16,16 +17,18 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .api import build_simulation
-from .config import FluidConfig, NumericsConfig, RunConfig, TimeConfig, to_dict
-from .scenes import DamBreak2D, HydrostaticTank
-from .sph.eos import tait_pressure
-from .sph.state import FLUID
+from ..api import build_simulation
+from ..config import FluidConfig, NumericsConfig, RunConfig, TimeConfig, to_dict
+from ..data import reference_file
+from ..memory import MemoryRefusal, available_memory, check_memory
+from ..report.figures import new_figure, save_figure
+from ..scenes import DamBreak2D
+from ..sph.state import FLUID
 
-#: Koshizuka & Oka (1996) surge-front measurements (studies/data/).
+#: Koshizuka & Oka (1996) surge-front measurements (shipped in sphflow/data/reference/).
 KOSHIZUKA_OKA_CSV = "dam_break_koshizuka_oka_1996.csv"
-#: The same column computed with DualSPHysics 5.0 at L/20, L/40 and L/80 (studies/data/; its
-#: header gives every setting). A peer solution of the same model, not a measurement.
+#: The same column computed with DualSPHysics 5.0 at L/20, L/40 and L/80 (sphflow/data/reference/;
+#: its header gives every setting). A peer solution of the same model, not a measurement.
 DUALSPHYSICS_CSV = "dam_break_dualsphysics5_ko1996.csv"
 #: The T range over which sphflow's front is compared with DualSPHysics's. Below T = 0.3 the front
 #: has moved less than 0.06 L (about one dp at L/20), so the ratio says little; after T = 3 the fronts
@@ -39,23 +42,15 @@ LEAD_T = 2.719
 PEER_TOLERANCE = 0.03
 
 
-def find_reference(name: str) -> Path:
-    """Locate a reference data file in the repository's studies/data/."""
-    path = Path(__file__).resolve().parent.parent / "studies" / "data" / name
-    if not path.exists():
-        raise FileNotFoundError(f"reference data {name!r} not found under studies/data/")
-    return path
-
-
 def koshizuka_oka_front() -> pd.DataFrame:
     """Measured surge front: columns T (= t sqrt(2g/L)) and Z (= x_front / L)."""
-    return pd.read_csv(find_reference(KOSHIZUKA_OKA_CSV), comment="#")
+    return pd.read_csv(reference_file(KOSHIZUKA_OKA_CSV), comment="#")
 
 
 def dualsphysics_front() -> dict[int, pd.DataFrame]:
     """DualSPHysics 5.0's surge front per spacing: {divisions: DataFrame with T and Z}, for
     dp = L / divisions (20, 40 and 80)."""
-    table = pd.read_csv(find_reference(DUALSPHYSICS_CSV), comment="#")
+    table = pd.read_csv(reference_file(DUALSPHYSICS_CSV), comment="#")
     fronts = {}
     for column in table.columns:
         if column.startswith("Z_L"):
@@ -128,7 +123,7 @@ def dam_break_summary(results: list[DamBreakResult]) -> pd.DataFrame:
 def run_dam_break(divisions: int = 20, alpha: float = 0.1, t_max: float = 3.1) -> DamBreakResult:
     """Koshizuka & Oka dam break with dp = L / divisions, sampled every 0.05 in T.
 
-    Set up as the DualSPHysics peer run (studies/data/dam_break_dualsphysics5_ko1996.csv) as
+    Set up as the DualSPHysics peer run (sphflow/data/reference/dam_break_dualsphysics5_ko1996.csv) as
     far as sphflow has the options: cubic spline with h = dp, c0 = 30 m/s, gamma = 7, CFL 0.3,
     Monaghan artificial viscosity alpha (0.1 there) on fluid-fluid and fluid-wall pairs, no
     density diffusion or shifting, and no Shepard filter (DualSPHysics 5 has none; sphflow's
@@ -169,79 +164,10 @@ def run_dam_break(divisions: int = 20, alpha: float = 0.1, t_max: float = 3.1) -
     return DamBreakResult(config, history, comparison, sim.state.n_total, sim.steps, wall)
 
 
-@dataclass
-class HydrostaticResult:
-    config: RunConfig
-    mean_relative_error: float  # over fluid in the lower half of the column
-    fluid_before: int
-    fluid_after: int
-    mass_before: float
-    mass_after: float
-    crossed_walls: int
-    max_speed: float
-    z: np.ndarray
-    pressure: np.ndarray
-    pressure_exact: np.ndarray
-
-
-def run_hydrostatic_tank(dims: int = 2, dp: float = 0.004, t_end: float = 0.5, alpha: float = 0.1) -> HydrostaticResult:
-    """Settle a hydrostatic column and compare its pressure with rho0 g (H - z)."""
-    scene = HydrostaticTank(dims=dims)
-    config = RunConfig(scene=scene, numerics=NumericsConfig(dp=dp, alpha=alpha),
-                       time=TimeConfig(t_end=t_end, output_interval=t_end))
-    sim, _ = build_simulation(config)
-    st = sim.state
-
-    def fluid_mask():
-        return st.kind[: st.n_active] == FLUID
-
-    fluid_before = int(fluid_mask().sum())
-    mass_before = float(st.mass[: st.n_active][fluid_mask()].sum())
-    sim.run(t_end)
-    m = fluid_mask()
-    x, y, z = (a[: st.n_active][m] for a in (st.x, st.y, st.z))
-    f = config.fluid
-    pressure = tait_pressure(st.rho[: st.n_active][m], f.rho0, f.tait_b, f.gamma)
-    exact = f.rho0 * f.gravity * (scene.water_depth - z)
-    lower = z < 0.5 * scene.water_depth
-    inside = (x > 0) & (x < scene.width) & (z > 0)
-    if dims == 3:
-        inside &= (y > 0) & (y < scene.breadth)
-    speed = np.sqrt(sum(a[: st.n_active][m] ** 2 for a in (st.vx, st.vy, st.vz)))
-    return HydrostaticResult(
-        config=config,
-        mean_relative_error=float(np.mean(np.abs(pressure[lower] - exact[lower]) / exact[lower])),
-        fluid_before=fluid_before, fluid_after=int(m.sum()),
-        mass_before=mass_before, mass_after=float(st.mass[: st.n_active][m].sum()),
-        crossed_walls=int((~inside).sum()), max_speed=float(speed.max()),
-        z=z, pressure=pressure, pressure_exact=exact,
-    )
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")  # files only: no display is needed or assumed
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save_figure(fig, out_dir: Path, stem: str) -> list[Path]:
-    paths = []
-    for ext in ("png", "svg"):
-        path = out_dir / f"{stem}.{ext}"
-        fig.savefig(path, dpi=120)
-        paths.append(path)
-    _pyplot().close(fig)
-    return paths
-
-
 def _plot_fronts(results: list[DamBreakResult], title: str):
     """Two panels: every spacing's front beside DualSPHysics's at that spacing and the
     measurement; below, sphflow's error against the peer with the tolerance the tests assert."""
-    plt = _pyplot()
-    fig, (ax, ax_err) = plt.subplots(2, 1, figsize=(6.4, 6.4), sharex=True, height_ratios=(2.2, 1))
+    fig, (ax, ax_err) = new_figure(6.4, 6.4, nrows=2, sharex=True, height_ratios=(2.2, 1))
     ref = koshizuka_oka_front()
     peers = dualsphysics_front()
     lo, hi = PEER_T_RANGE
@@ -265,7 +191,6 @@ def _plot_fronts(results: list[DamBreakResult], title: str):
     ax_err.set_xlim(0.0, ref["T"].max() + 0.1)
     ax_err.set_ylim(-2 * 100 * PEER_TOLERANCE, 2 * 100 * PEER_TOLERANCE)
     ax_err.legend(fontsize=8, ncol=4, loc="lower left")
-    fig.tight_layout()
     return fig
 
 
@@ -285,7 +210,7 @@ def write_dam_break_report(result: DamBreakResult, out_dir: Path) -> list[Path]:
         paths.append(out_dir / "peer_comparison.csv")
         peer.to_csv(paths[-1], index=False)
     fig = _plot_fronts([result], "2D dam break: surge front")
-    return paths + _save_figure(fig, out_dir, "front")
+    return paths + save_figure(fig, out_dir, "front", "Surge front against the peer and the experiment").files
 
 
 def _coarse_to_fine(results: list[DamBreakResult]) -> list[DamBreakResult]:
@@ -340,24 +265,59 @@ def write_dam_break_convergence(results: list[DamBreakResult], out_dir: Path) ->
     gaps.to_csv(paths[1], index=False)
     dam_break_summary(results).to_csv(paths[2], index=False)
     fig = _plot_fronts(results, "2D dam break: surge front against spacing")
-    return paths + _save_figure(fig, out_dir, "convergence")
+    return paths + save_figure(fig, out_dir, "convergence", "Surge front against spacing").files
 
 
-def write_hydrostatic_report(result: HydrostaticResult, out_dir: Path) -> list[Path]:
-    """CSV of pressure against depth, the resolved config, and a PNG/SVG picture."""
-    plt = _pyplot()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    table = pd.DataFrame({"z_m": result.z, "pressure_pa": result.pressure, "pressure_exact_pa": result.pressure_exact})
-    paths = [out_dir / "pressure.csv", out_dir / "config.json"]
-    table.sort_values("z_m").to_csv(paths[0], index=False)
-    paths[1].write_text(json.dumps(to_dict(result.config), indent=2, sort_keys=True))
-    fig, ax = plt.subplots(figsize=(4.5, 4))
-    ax.plot(result.pressure, result.z, ".", ms=2, label="sphflow (fluid particles)")
-    order = np.argsort(result.z)
-    ax.plot(result.pressure_exact[order], result.z[order], "k-", label=r"$\rho_0 g (H - z)$")
-    ax.set_xlabel("pressure [Pa]")
-    ax.set_ylabel("z [m]")
-    ax.set_title(f"hydrostatic tank: mean error {result.mean_relative_error:.1%} (lower half)")
-    ax.legend()
-    fig.tight_layout()
-    return paths + _save_figure(fig, out_dir, "pressure")
+def check_fits(divisions: list[int], alpha: float) -> None:
+    """Every spacing's scene fits in this machine's memory (sphflow.memory), before any is built."""
+    scene = DamBreak2D()
+    available = available_memory()
+    for d in divisions:
+        config = RunConfig(scene=scene, numerics=NumericsConfig(dp=scene.column_width / d, alpha=alpha),
+                           time=TimeConfig(t_end=1.0))
+        try:
+            check_memory(config, f"sphflow check dam_break --divisions {d}", available, parameter="dp")
+        except MemoryRefusal as err:
+            raise MemoryRefusal(f"{err} (dp = L/divisions with L = {scene.column_width} m: --divisions "
+                                f"= {d} is out of range for this machine)") from None
+
+
+def check(out: Path, divisions: list[int], alpha: float) -> None:
+    """``sphflow check dam_break``: one spacing writes its front history and comparisons in
+    ``out``; several write each in ``out/L<d>``, plus the convergence table, the summary and the
+    picture in ``out``. Prints what each spacing found and the files written."""
+    check_fits(divisions, alpha)
+    lo, hi = PEER_T_RANGE
+    results, paths = [], []
+    for d in divisions:
+        result = run_dam_break(divisions=d, alpha=alpha)
+        folder = out if len(divisions) == 1 else out / f"L{d}"
+        paths += write_dam_break_report(result, folder)
+        print(f"2D dam break (Koshizuka & Oka 1996), dp = L/{d}, alpha = {alpha}: "
+              f"{result.particles} particles, {result.steps} steps, {result.wall_seconds:.1f} s")
+        peer = peer_comparison(result)
+        if peer is None:
+            print(f"  DualSPHysics 5.0: no run at L/{d} (it has L/20, L/40 and L/80)")
+        else:
+            note = "" if alpha == 0.1 else f" (its run has alpha = 0.1, this one {alpha})"
+            worst = peer["relative_error"].abs().idxmax()
+            print(f"  max |error| against DualSPHysics 5.0 for {lo:g} <= T <= {hi:g}: "
+                  f"{abs(peer['relative_error'][worst]):.2%} (at T = {peer['T'][worst]:.2f}){note}")
+        print(f"  against the experiment (reported; both codes lead it): {result.error_at():+.1%} at "
+              f"T = {LEAD_T}; max |error| for T <= 2: {result.max_relative_error(2.0):.1%}, "
+              f"for T <= 3: {result.max_relative_error(3.0):.1%}")
+        results.append(result)
+    number = lambda v: f"{v:.3f}"
+    if len(results) == 1:
+        print(results[0].comparison.to_string(index=False, float_format=number))
+    else:
+        table, gaps = dam_break_convergence(results)
+        paths += write_dam_break_convergence(results, out)
+        print(table.to_string(index=False, float_format=number))
+        print("successive spacings (largest difference of the front histories, observed order):")
+        print(gaps.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    summary = dam_break_summary(results)
+    print("per spacing: against DualSPHysics 5.0 (peer_*) and the experiment (experiment_*):")
+    print(summary.drop(columns=["dp_m", "alpha"]).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    for p in paths:
+        print(f"wrote {p}")
