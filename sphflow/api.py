@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from .config import RunConfig, check_backend, validate
 from .scenes.base import SceneSetup
+from .sph.backend import new_simulation
 from .sph.simulation import Simulation
 
 
@@ -16,6 +17,6 @@ def build_simulation(config: RunConfig, allow_unsafe=()) -> tuple[Simulation, Sc
     validate(config, allow_unsafe=allow_unsafe)
     check_backend(config.numerics)  # no CUDA here: the error comes before the scene is built
     setup = config.scene.build(config)
-    sim = Simulation(setup.state, setup.domain_lo, setup.domain_hi, setup.dims, config.fluid, config.numerics)
+    sim = new_simulation(setup.state, setup.domain_lo, setup.domain_hi, setup.dims, config.fluid, config.numerics)
     sim.post_step.extend(setup.hooks)
     return sim, setup

@@ -1,10 +1,10 @@
 """The CUDA backend (numerics.backend = "cuda"): the time step of :mod:`.simulation` on one GPU.
 
 Needs the numba-cuda package (``pip install -e '.[cuda]'``). :class:`CudaSimulation` is what
-``Simulation(...)`` returns when ``numerics.backend == "cuda"``; it keeps the particle state of
-:class:`.state.ParticleState` (same arrays, same order, float64) in device memory and runs the
-same step: remove lost fluid, sort by cell, save t^n, rates, time step, predictor, rates,
-corrector, remove lost fluid, Shepard filter every N steps, post-step hooks.
+:func:`.backend.new_simulation` returns when ``numerics.backend == "cuda"``; it keeps the
+particle state of :class:`.state.ParticleState` (same arrays, same order, float64) in device
+memory and runs the same step: remove lost fluid, sort by cell, save t^n, rates, time step,
+predictor, rates, corrector, remove lost fluid, Shepard filter every N steps, post-step hooks.
 
 Same physics, not a second copy: each kernel below runs one thread per particle and calls the
 per-particle body of the CPU loop (equations.fluid_particle, wall_particle, shepard_particle;

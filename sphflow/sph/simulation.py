@@ -39,27 +39,15 @@ class Simulation:
     the same equations; the gather form is kept as the reference the symmetric one is tested
     against and for A/B benchmarks.
 
-    ``numerics.backend`` = "cuda" runs the steps on a GPU (``Simulation(...)`` then returns a
-    :class:`.cuda_backend.CudaSimulation`, which always uses the gather loop).
+    ``numerics.backend`` = "cuda" runs the steps on a GPU in the subclass
+    :class:`.cuda_backend.CudaSimulation`, which always uses the gather loop;
+    :func:`.backend.new_simulation` picks the class.
 
     ``numerics.tensile_correction`` and ``numerics.xsph_epsilon`` switch on Monaghan's tensile
     correction and XSPH in both loops (see equations; XSPH moves positions in the integrator).
     """
 
     PAIR_LOOPS = ("symmetric", "gather")
-
-    def __new__(cls, *args, **kwargs):
-        """``numerics.backend`` picks the class: "cuda" gives a :class:`.cuda_backend.CudaSimulation`
-        (same interface; a ConfigError if this machine cannot run it), "cpu" this class."""
-        numerics = kwargs.get("numerics", args[5] if len(args) > 5 else None)
-        if cls is Simulation and getattr(numerics, "backend", "cpu") == "cuda":
-            from ..config import check_backend
-
-            check_backend(numerics)  # before numba-cuda is imported
-            from .cuda_backend import CudaSimulation
-
-            return super().__new__(CudaSimulation)
-        return super().__new__(cls)
 
     def __init__(self, state: ParticleState, lo, hi, dims: int, fluid: FluidConfig, numerics: NumericsConfig,
                  pair_loop: str = "symmetric"):
