@@ -5,9 +5,7 @@ dam_break_obstacle) at dp = 12.5 mm, h = dp, alpha = 0.1. It is first run for ``
 simulated seconds (default 0.2 s: the surge has crossed the tank and hit the column), and only
 then timed for a fixed number of steps. Timing the lattice the scene starts on flatters the
 figures: there every neighbour search follows the same pattern and the CPU predicts all its
-branches; in a developed flow it cannot. Measured in one process on the same machine, the
-symmetric loop ran 100-130 million pair interactions per second on the starting lattice and
-65-75 million at t = 0.3 s, with the same candidates and hits per particle.
+branches; in a developed flow it cannot (docs/performance.md has the two measured side by side).
 
 Figures:
 - particle-steps per second: active particles x steps / wall time;

@@ -61,10 +61,8 @@ TENSILE_EPS_POSITIVE = 0.01
 
 # The two helpers below are written as selects, not branches: in a disordered flow the sign of
 # v_ij . r_ij and which of two rates is larger change unpredictably from pair to pair, and a
-# mispredicted branch in the pair loop costs more than evaluating both sides. Symmetric pair
-# loop, 2 threads, ns per particle-step, old and new code alternating: 452-563 -> 367-461 on the
-# 4.5 mm pipe bend (from t = 0.14 s), 393-515 -> 353-375 on the benchmark scene after 0.5 s;
-# `sphflow bench` (0.2 s, flow still nearly on its lattice) 3.17-3.22M -> 3.42-3.57M particle-steps/s.
+# mispredicted branch in the pair loop costs more than evaluating both sides (measured:
+# docs/performance.md, "Measurements behind choices in the code").
 
 
 @njit(cache=True, inline="always")

@@ -35,7 +35,7 @@ from .state import GONE, WALL
 
 #: Cells per kernel support along each axis: the search visits +-reach cells around a particle.
 #: 2 (cells of side h, a 5x5x5 block) checks 125 h^3 of candidates instead of 216 h^3 for cells of
-#: side 2h; measured on the bench scene: 35.9 vs 31.7 million pair interactions per second.
+#: side 2h, and was the faster on the bench scene (docs/performance.md).
 CELLS_PER_SUPPORT = 2
 
 

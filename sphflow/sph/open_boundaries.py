@@ -35,8 +35,8 @@ from .state import BUFFER, FLUID, GONE
 
 
 # The per-particle tests below take scalars, not the arrays: a loop that calls a function taking
-# the arrays in every iteration runs about 10x slower under numba (measured on these loops, as on
-# integrator.remove_lost_fluid in 2799323); the rare writes take the arrays.
+# the arrays in every iteration runs about 10x slower under numba (docs/performance.md, the CPU
+# path after the CUDA backend's refactor); the rare writes take the arrays.
 
 
 @njit(cache=True)
