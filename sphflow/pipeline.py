@@ -49,7 +49,7 @@ def load_pipeline(path: Path) -> dict:
     studies = table.get("studies")
     if not isinstance(studies, list) or not studies or not all(isinstance(s, str) for s in studies):
         raise ConfigError(f"{path}: pipeline.studies must be a non-empty list of study file paths")
-    root = path.resolve().parent.parent
+    root = path.resolve().parent.parent  # the project folder: its studies/, and the report's
     resolved = [root / s for s in studies]
     for s in resolved:
         if not s.exists():
@@ -57,7 +57,7 @@ def load_pipeline(path: Path) -> dict:
     dp = table.get("inflow_check_dp")
     if dp is not None and not (isinstance(dp, (int, float)) and dp > 0):
         raise ConfigError(f"{path}: pipeline.inflow_check_dp = {dp!r} is out of range: allowed > 0 m")
-    return {"name": table.get("name", path.stem), "studies": resolved, "inflow_check_dp": dp}
+    return {"name": table.get("name", path.stem), "studies": resolved, "inflow_check_dp": dp, "root": root}
 
 
 def run_pipeline(name_or_path: str, args) -> int:
@@ -109,4 +109,4 @@ def run_pipeline(name_or_path: str, args) -> int:
             print(f"sphflow: error: {err}", file=sys.stderr)
             worst = max(worst, 2)
     print(f"== pipeline {spec['name']}: report over {target}", flush=True)
-    return max(worst, report_command(target, root=args.root))
+    return max(worst, report_command(target, root=spec["root"]))

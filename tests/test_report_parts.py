@@ -198,7 +198,7 @@ def test_missing_or_empty_results_name_the_folder(tmp_path, capsys):
 def test_report_subcommand_passes_its_arguments(tmp_path, monkeypatch, capsys):
     seen = {}
 
-    def fake_build(results_dir, out_dir=None, curves_dir=None, project=None):
+    def fake_build(results_dir, out_dir=None, curves_dir=None, root=None):
         seen.update(results=results_dir, out=out_dir, curves=curves_dir)
         return tmp_path / "out" / "report.html"
 

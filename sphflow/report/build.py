@@ -550,12 +550,12 @@ class ReportWarning(UserWarning):
 
 
 def build_report(results_dir: str | Path, out_dir: str | Path | None = None,
-                 curves_dir: str | Path | None = None, project: str | Path | None = None) -> Path:
+                 curves_dir: str | Path | None = None, root: str | Path | None = None) -> Path:
     """Regenerate every figure, table and report.html from ``results_dir``; returns the page's path.
 
     ``curves_dir`` defaults to the limit curves shipped with the package (sphflow/data/curves).
-    The studies' own files, which name the runs still missing, are read from ``<project>/studies``
-    (default: the current folder's, sphflow.project). Every warning the page shows is also issued as a :class:`ReportWarning`. Raises
+    The studies' own files, which name the runs still missing, are read from ``<root>/studies``
+    of the project folder ``root`` (default: the current folder; sphflow.project). Every warning the page shows is also issued as a :class:`ReportWarning`. Raises
     :class:`~sphflow.report.collect.ResultsError` naming the folder when there is nothing to read.
     """
     results_dir = Path(results_dir)
@@ -563,7 +563,7 @@ def build_report(results_dir: str | Path, out_dir: str | Path | None = None,
     studies = [s for s in everything if s.kind == CONDUIT]
     tests = [s for s in everything if s.kind == INFLOW_2D]
     out = _Output(Path(out_dir) if out_dir is not None else results_dir / "report")
-    study_folder = studies_folder(project)
+    study_folder = studies_folder(root)
     out.root.mkdir(parents=True, exist_ok=True)
     if studies:
         runs = _prepare(studies)

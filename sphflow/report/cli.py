@@ -64,7 +64,8 @@ def add_subcommand(subparsers) -> argparse.ArgumentParser:
                     "Never runs a simulation.")
     parser.add_argument("results_dir", metavar="RESULTS_DIR", help="a study folder or a parent of study folders")
     parser.add_argument("--out", default=None, help="output folder (default: RESULTS_DIR/report)")
-    parser.add_argument("--curves", default=None, help="limit-curve folder (default: the curves shipped with sphflow, sphflow/data/curves)")
+    parser.add_argument("--curves", default=None,
+                        help="limit-curve folder (default: the curves shipped with sphflow, sphflow/data/curves)")
     add_root_option(parser)
     parser.set_defaults(func=_report)
     return parser
