@@ -104,6 +104,11 @@ def test_no_import_cycle_between_the_packages_modules():
     assert cycles(import_graph()) == []
 
 
+def test_nothing_but_the_entry_point_imports_the_command_line():
+    """cli.py parses and prints; the pipeline and everything else call functions, not main([...])."""
+    assert {name for name, imports in import_graph().items() if "sphflow.cli" in imports} == {"sphflow.__main__"}
+
+
 def test_a_cycle_is_found(tmp_path):
     package = tmp_path / "pkg"
     (package / "sub").mkdir(parents=True)

@@ -195,7 +195,7 @@ def test_profile_panels_follow_the_swept_parameter_their_titles_fit_and_helical_
     study = _alpha_study(tmp_path)
     assert build._profile_order(study, list(study.datasets)) == ["r1", "r3", "r2", "r0"]  # α ascending
     kept = _capture(monkeypatch, profiles)
-    build._profiles([study], build._Output(tmp_path / "out"))
+    build._profiles([study], build._Output(tmp_path / "out"), tmp_path / "studies")  # no study files there
     (fig, caption), = kept
     panels = [ax for ax in fig.axes if ax.get_title()]
     titles = [ax.get_title().replace("\u00a0", " ") for ax in panels]  # no-break spaces keep "α = 0" on a line
