@@ -35,7 +35,7 @@ from .io.checkpoint import checkpoint_path, read_checkpoint, remove_checkpoint, 
 from .io.gauge_cache import GaugeCache, inflow_key
 from .io.runfile import build_run_dataset, write_run_file
 from .io.runlog import RunLog, progress_line
-from .scenes.conduit import TRANSITS_BEFORE_STEADY, is_inflow_test, require_run_scene
+from .scenes.conduit import is_inflow_test, require_run_scene
 from .sph.simulation import NumericalFailure
 from .sph.state import FLUID
 
@@ -58,21 +58,19 @@ class Recorder:
     counts of inflow_discharge); its steady mean is the achieved discharge."""
 
     def __post_init__(self):
-        info = self.setup.info
-        self.probe = info["probe"]
-        self.sections = info["sections"]
+        facts = self.setup.facts
+        self.probe = facts.probe
+        self.sections = facts.sections
         self.kinds = np.array([sec.kind for sec in self.sections])
         self.theta = np.array([sec.theta_deg for sec in self.sections], dtype=np.float64)
         self.s = np.array([sec.s for sec in self.sections], dtype=np.float64)
         self.gauge = int(np.flatnonzero(self.kinds == "gauge")[0])
         t, dp = self.config.time, self.config.numerics.dp
         window = max(1, int(round(t.steady_window / t.output_interval)))
-        # No stop before the inflow has crossed the whole domain once and a half: the probes
-        # can look steady while the front is still on its way to the outflow.
-        transit = (info["centreline"].s_outflow - info["centreline"].s_inflow) / info["mean_velocity"]
-        self.earliest_stop = max(t.min_time, TRANSITS_BEFORE_STEADY * transit)
+        watch = facts.watch
+        self.earliest_stop = watch.earliest_stop(t.min_time)
         min_samples = int(math.ceil(self.earliest_stop / t.output_interval)) + 1
-        self.watched = np.flatnonzero(np.isin(self.kinds, ("gauge", "bend")))
+        self.watched = watch.watched
         self.detector = SteadyDetector(window, t.steady_tolerance_dp * dp, min_samples, t.steady_noise_z)
         self.window = window
         self.speed_limit = SPEED_BLOWUP_FACTOR * self.config.scene.max_flow_speed(self.config)
@@ -80,17 +78,17 @@ class Recorder:
         self._last = (0.0, 0, 0)
         # While the gauge-depth match may still change the inflow, and until its last change
         # has been carried past the farthest watched section, no window counts as steady.
-        self.controller = info.get("gauge_controller")
-        self.carry_time = info["carry_time"]
+        self.controller = facts.gauge_controller
+        self.carry_time = watch.carry_time
 
     def sample(self, sim) -> None:
-        state, info = sim.state, self.setup.info
+        state, facts = sim.state, self.setup.facts
         probe = self.probe.sample(state)
         n = state.n_active
         fluid = state.kind[:n] == FLUID
         rho = state.rho[:n][fluid]
         speed2 = state.vx[:n][fluid] ** 2 + state.vy[:n][fluid] ** 2 + state.vz[:n][fluid] ** 2
-        entered, left = info["inflow"].entered, info["outflow"].left_outflow
+        entered, left = facts.inflow.entered, facts.outflow.left_outflow
         t_last, entered_last, left_last = self._last
         dt = sim.time - t_last
         rec = self.samples
@@ -128,7 +126,7 @@ class Recorder:
         # Leaks are counted at the samples only: locating every fluid particle each step would
         # cost more than the step itself on small scenes.
         leaked = self.samples["leaked_particles"]
-        entered = max(self.setup.info["inflow"].entered + self.initial_fluid, 1)
+        entered = max(self.setup.facts.inflow.entered + self.initial_fluid, 1)
         return bool(leaked) and leaked[-1] > 0.05 * entered  # hopeless; classify() will call it unstable
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -182,7 +180,7 @@ class RunState:
 
     @property
     def controller(self):
-        return self.setup.info.get("gauge_controller")
+        return self.setup.facts.gauge_controller
 
 
 def _start_run(config: RunConfig, run_path: Path, allow_unsafe, cache: GaugeCache) -> RunState:
@@ -403,18 +401,18 @@ def _start_from_gauge_cache(config, controller, cache, sim) -> tuple[str, dict |
 
 
 def _results_dataset(config, setup, sim, recorder, failure, reference, reference_path, wall):
-    info = setup.info
+    facts = setup.facts
     arrays = recorder.arrays()
     n_samples = len(arrays["time"])
     steady = recorder.detector.steady_slice()
-    dp, D = config.numerics.dp, info["diameter"]
-    entered = info["inflow"].entered + recorder.initial_fluid
+    dp, D = config.numerics.dp, facts.diameter
+    entered = facts.inflow.entered + recorder.initial_fluid
     leaked = int(arrays["leaked_particles"][-1]) if n_samples else 0
     found = window_results(
         arrays=arrays, gauge_discharge=np.asarray(recorder.gauge_discharge, dtype=np.float64), steady=steady,
         window=recorder.window, theta_deg=recorder.theta, section_kind=recorder.kinds, s=recorder.s,
-        gauge=recorder.gauge, h0=info["h0"], diameter=D, dp=dp, t_end=config.time.t_end,
-        invert_z=info["centreline"].invert_z, mean_velocity=info["mean_velocity"], gravity=config.fluid.gravity,
+        gauge=recorder.gauge, h0=facts.h0, diameter=D, dp=dp, t_end=config.time.t_end,
+        invert_z=facts.centreline.invert_z, mean_velocity=facts.mean_velocity, gravity=config.fluid.gravity,
         failure=failure, leaked=leaked, entered=entered)
     flow_class, angles, evidence = found.flow_class, found.angles, found.evidence
     mean_surface, mean_energy, xi = found.mean_surface, found.mean_energy, found.xi
@@ -428,7 +426,7 @@ def _results_dataset(config, setup, sim, recorder, failure, reference, reference
     results = {"flow_class": int(flow_class), "beta": angles["beta_invert"], **angles, "xi": xi, "cv_rmse": cv,
                "steady_from": float(arrays["time"][steady.start]) if steady is not None else math.nan,
                "gauge_depth_mean": gauge_mean, "discharge_mean": discharge_mean,
-               **achieved_inflow(gauge_mean, discharge_mean, info["h0"], D, config.fluid.gravity,
+               **achieved_inflow(gauge_mean, discharge_mean, facts.h0, D, config.fluid.gravity,
                                  config.scene.gauge_tolerance)}
     particles = int(np.max(arrays["active_particles"])) if n_samples else sim.state.count(FLUID)
     attrs = {
@@ -438,10 +436,10 @@ def _results_dataset(config, setup, sim, recorder, failure, reference, reference
         "particles": sim.state.n_active, "particle_steps": sim.particle_steps,
         "simulated_time_s": sim.time,
         "title": f"sphflow run {run_id(config)}: {config.scene.name}",
-        "prescribed_discharge": info["discharge"], "h0": info["h0"], "buffer_rows": info["buffer_rows"],
-        "buffer_velocity": info["inflow"].velocity, "fluid_particles_max": particles,
+        "prescribed_discharge": facts.discharge, "h0": facts.h0, "buffer_rows": facts.buffer_rows,
+        "buffer_velocity": facts.inflow.velocity, "fluid_particles_max": particles,
         "pair_interactions": sim.pair_interactions,
-        "gauge_matching": gauge_matching_record(config, info),
+        "gauge_matching": gauge_matching_record(config, facts),
         "numba_threads": numba.get_num_threads(),
     }
     if reference_path:
@@ -450,7 +448,7 @@ def _results_dataset(config, setup, sim, recorder, failure, reference, reference
         time=arrays["time"], s=recorder.s, theta_deg=recorder.theta, section_kind=recorder.kinds,
         series={k: v for k, v in arrays.items() if k != "time"},
         means={"mean_surface_elevation": mean_surface, "mean_specific_energy": mean_energy},
-        results=results, attrs=attrs, snapshot=section_snapshot(info["probe"], sim.state, recorder.kinds))
+        results=results, attrs=attrs, snapshot=section_snapshot(facts.probe, sim.state, recorder.kinds))
     summary = {**results, "run_id": attrs["run_id"], "wall_time_s": wall, "steps": sim.steps,
                "particle_steps": sim.particle_steps, "simulated_time_s": sim.time,
                "failure_reason": attrs["failure_reason"], "evidence": evidence,
@@ -483,9 +481,9 @@ def section_snapshot(probe, state, kinds: np.ndarray) -> dict:
     return {name: np.concatenate(v) if v else np.zeros(0) for name, v in parts.items()}
 
 
-def gauge_matching_record(config, info) -> str:
+def gauge_matching_record(config, facts) -> str:
     """JSON of how the buffer column was chosen (the controller's record, or why there was none)."""
-    controller = info.get("gauge_controller")
+    controller = facts.gauge_controller
     if controller is not None:
         return json.dumps(controller.record(), default=float)
     scene = config.scene
@@ -495,7 +493,7 @@ def gauge_matching_record(config, info) -> str:
         why = "off: a preloaded column cannot change; the column moves at the uniform-flow velocity V0"
     else:
         why = "off: scene.match_gauge = false; the column moves at the uniform-flow velocity V0"
-    return json.dumps({"outcome": why, "matched": False, "particles_per_slice": info.get("particles_per_buffer_slice")})
+    return json.dumps({"outcome": why, "matched": False, "particles_per_slice": facts.particles_per_buffer_slice})
 
 
 class SnapshotWriter:

@@ -245,7 +245,7 @@ def test_conduit_copies_the_state_to_the_host_only_when_a_reader_is_due():
         c = replace(config, numerics=replace(config.numerics, backend=backend))
         sim, setup = build_simulation(c)
         recorder = Recorder(c, setup)
-        controller = setup.info["gauge_controller"]
+        controller = setup.facts.gauge_controller
         controller.measure_from = controller.next_sample = 0.0015  # its first reading inside the 16 steps
         reads, copies = [], []
 
@@ -263,7 +263,7 @@ def test_conduit_copies_the_state_to_the_host_only_when_a_reader_is_due():
             copies.append((s.steps, getattr(s, "host_copies", 0)))
             return False
 
-        inflow = setup.info["inflow"]
+        inflow = setup.facts.inflow
         x_tail = inflow.x_tail
         sim.run(c.time.t_end, sample=recorder_sample, sample_interval=c.time.output_interval, max_steps=steps,
                 stop=stop)
@@ -285,8 +285,8 @@ def test_conduit_copies_the_state_to_the_host_only_when_a_reader_is_due():
         # after step j: one copy per state read so far (the probes read the state of step k before
         # step k + 1, the gauge match and the checkpoint after step k); none for a step unread
         assert copied == len({k for k, kind in reads if k + (kind == "probes") <= after}), (after, copies, reads)
-    assert gpu_setup.info["inflow"].entered == cpu_setup.info["inflow"].entered > 0
-    assert gpu_setup.info["outflow"].left_outflow == cpu_setup.info["outflow"].left_outflow > 0
+    assert gpu_setup.facts.inflow.entered == cpu_setup.facts.inflow.entered > 0
+    assert gpu_setup.facts.outflow.left_outflow == cpu_setup.facts.outflow.left_outflow > 0
     want, got = cpu_recorder.arrays(), gpu_recorder.arrays()
     assert len(want["time"]) >= 3
     for key, values in want.items():

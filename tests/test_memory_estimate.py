@@ -30,6 +30,7 @@ from sphflow.config import NumericsConfig, RunConfig, TimeConfig
 from sphflow.memory import Available, MemoryRefusal, check_memory, estimate_memory, fitting_dp
 from sphflow.scenefile import load_scene_file
 from sphflow.scenes import Channel2D, DamBreak2D, PipeBend
+from sphflow.scenes.conduit_facts import ConduitFacts
 from sphflow.scenes.estimate import particle_count
 from sphflow.sph.neighbours import CELLS_PER_SUPPORT, CellGrid
 from sphflow.sph.state import BUFFER, WALL
@@ -72,22 +73,22 @@ def test_estimate_matches_the_built_scene(name, make, spacings):
         grid = CellGrid(setup.domain_lo, setup.domain_hi, 2.0 * config.numerics.h, setup.dims, CELLS_PER_SUPPORT)
         assert memory.grid_cells(count, config) == pytest.approx(grid.ncells, rel=TOLERANCE), (name, dp)
         kind = state.kind[: state.n_active]
-        info = setup.info
-        if "centreline" in info:  # the dry run's developed conduit: walls, buffer, the reach full at h0
-            line = info["centreline"]
-            fluid = memory_free_flow_area(info) * (line.s_outflow - line.s_inflow) / dp**3
+        facts = setup.facts
+        if isinstance(facts, ConduitFacts):  # the dry run's developed conduit: walls, buffer, the reach full at h0
+            line = facts.centreline
+            fluid = memory_free_flow_area(facts) * (line.s_outflow - line.s_inflow) / dp**3
             developed = int(((kind == WALL) | (kind == BUFFER)).sum()) + fluid
         elif config.scene.name == "channel_2d":
-            developed = int(((kind == WALL) | (kind == BUFFER)).sum()) + info["rows"] * config.scene.length / dp
+            developed = int(((kind == WALL) | (kind == BUFFER)).sum()) + facts.rows * config.scene.length / dp
         else:
             developed = state.n_active
         assert count.developed == pytest.approx(developed, rel=TOLERANCE), (name, dp)
 
 
-def memory_free_flow_area(info) -> float:
+def memory_free_flow_area(facts) -> float:
     from sphflow.hydraulics import flow_area
 
-    return float(flow_area(info["h0"], info["diameter"]))
+    return float(flow_area(facts.h0, facts.diameter))
 
 
 @pytest.mark.parametrize("make, dp", [(lambda dp: scene_config("calibration_helical.toml", dp), 0.01),

@@ -55,7 +55,7 @@ def test_centreline_locate_inverts_to_world():
 def test_wall_spacing_and_no_fluid_in_wall_band():
     config = bend_config()
     setup = config.scene.build(config)
-    st, c, D = setup.state, setup.info["centreline"], config.scene.diameter
+    st, c, D = setup.state, setup.facts.centreline, config.scene.diameter
     walls = np.stack([st.x, st.y, st.z], axis=1)[st.kind == WALL]
     s, eta, zeta = c.locate(*walls.T)
     radius = np.hypot(eta, zeta - D / 2)
@@ -117,7 +117,7 @@ def test_particle_and_mass_balance_is_exact(mode):
     scene = StraightPipe(length=0.3, gauge_distance=0.1, inflow_mode=mode)
     config = RunConfig(scene=scene, numerics=NumericsConfig(dp=DP), time=TimeConfig(t_end=0.06, stop_when_steady=False))
     sim, setup = build_simulation(config)
-    inflow, outflow = setup.info["inflow"], setup.info["outflow"]
+    inflow, outflow = setup.facts.inflow, setup.facts.outflow
     st = sim.state
     total = st.n_total
     fluid0 = st.count(FLUID)
@@ -143,8 +143,8 @@ def test_replacing_the_buffer_column_keeps_its_slices_and_leaves_the_fluid_alone
     scene = StraightPipe(length=0.3, gauge_distance=0.1, match_gauge=False)
     config = RunConfig(scene=scene, numerics=NumericsConfig(dp=DP), time=TimeConfig(t_end=0.08, stop_when_steady=False))
     sim, setup = build_simulation(config)
-    info = setup.info
-    inflow, outflow = info["inflow"], info["outflow"]
+    facts = setup.facts
+    inflow, outflow = facts.inflow, facts.outflow
     fluid0 = sim.state.count(FLUID)
     sim.run(0.03)
     st = sim.state
@@ -152,9 +152,9 @@ def test_replacing_the_buffer_column_keeps_its_slices_and_leaves_the_fluid_alone
     slices = np.unique(np.round(st.x[: st.n_total][buffer], 9))
     fluid = st.kind[: st.n_total] == FLUID
     fluid_before = {k: getattr(st, k)[: st.n_total][fluid].copy() for k in ("pid", "x", "z", "vx", "rho")}
-    old = info["particles_per_buffer_slice"]
+    old = facts.particles_per_buffer_slice
     new = column_with(scene.diameter, DP, scene.buffer_offset_dp * DP, old - 2)
-    velocity = info["discharge"] / (new.particles * DP * DP)
+    velocity = facts.discharge / (new.particles * DP * DP)
     inflow.replace_column(new.template, new.density(1000.0, config.fluid.tait_b, 7.0, 9.81), velocity, sim)
     buffer = st.kind[: st.n_total] == BUFFER
     assert np.array_equal(np.unique(np.round(st.x[: st.n_total][buffer], 9)), slices)

@@ -25,7 +25,7 @@ def test_k_copies_are_k_shifted_tanks_that_cannot_see_each_other():
     s1, s3 = one.state, three.state
     for kind in (FLUID, WALL):
         assert np.count_nonzero(s3.kind[: s3.n_active] == kind) == 3 * np.count_nonzero(s1.kind[: s1.n_active] == kind)
-    assert three.info["fluid_particles"] == 3 * one.info["fluid_particles"]
+    assert three.facts.fluid_particles == 3 * one.facts.fluid_particles
     xyz3 = np.stack([s3.x[: s3.n_active], s3.y[: s3.n_active], s3.z[: s3.n_active]], axis=1)
     x1 = s1.x[: s1.n_active]
     span = x1.max() - x1.min()

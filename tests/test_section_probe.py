@@ -38,10 +38,10 @@ from sphflow.sph.state import FLUID
 def test_prefilled_column_reads_h0_at_the_gauge(dp):
     config = load_scene_file("studies/scenes/calibration_helical.toml", {"numerics.dp": dp})
     sim, setup = build_simulation(config)
-    info = setup.info
-    gauge = [sec.kind for sec in info["sections"]].index("gauge")
-    depth = info["probe"].sample(sim.state)["depth"][gauge]
-    assert abs(depth - info["h0"]) < 0.1 * dp, f"gauge reads {depth:.5f} m for h0 = {info['h0']} m at dp = {dp}"
+    facts = setup.facts
+    gauge = [sec.kind for sec in facts.sections].index("gauge")
+    depth = facts.probe.sample(sim.state)["depth"][gauge]
+    assert abs(depth - facts.h0) < 0.1 * dp, f"gauge reads {depth:.5f} m for h0 = {facts.h0} m at dp = {dp}"
 
 
 def test_hydrostatic_tank_surface_reads_its_depth():

@@ -36,8 +36,8 @@ def uniform_run():
     config = RunConfig(scene=scene, numerics=NumericsConfig(dp=DP, alpha=0.0),
                        time=TimeConfig(t_end=0.9, stop_when_steady=False))
     sim, setup = build_simulation(config)
-    probe = setup.info["probe"]
-    gauge = [k for k, sec in enumerate(setup.info["sections"]) if sec.kind == "gauge"][0]
+    probe = setup.facts.probe
+    gauge = [k for k, sec in enumerate(setup.facts.sections) if sec.kind == "gauge"][0]
     rows = []
 
     def sample(s):
@@ -51,11 +51,11 @@ def uniform_run():
                      *r["surface_elevation"][gauge], top, area, band["u"].mean() if band["u"].size else np.nan))
 
     sim.run(0.9, sample=sample, sample_interval=0.02)
-    return np.array(rows), setup.info, sim
+    return np.array(rows), setup.facts, sim
 
 
-def settled(rows, info):
-    controller = info["gauge_controller"]
+def settled(rows, facts):
+    controller = facts.gauge_controller
     assert controller.done, controller.record()  # matched, or out of corrections or time
     late = rows[rows[:, 0] >= controller.last_change + controller.delay]
     assert len(late) >= 5
@@ -63,13 +63,13 @@ def settled(rows, info):
 
 
 def test_discharge_through_the_gauge_is_q(uniform_run):
-    rows, info, _ = uniform_run
-    assert abs(settled(rows, info)[:, 2].mean() / info["discharge"] - 1.0) < 0.03
+    rows, facts, _ = uniform_run
+    assert abs(settled(rows, facts)[:, 2].mean() / facts.discharge - 1.0) < 0.03
 
 
 def test_gauge_depth_is_h0(uniform_run):
-    rows, info, _ = uniform_run
-    assert abs(settled(rows, info)[:, 1].mean() / info["h0"] - 1.0) < 0.05
+    rows, facts, _ = uniform_run
+    assert abs(settled(rows, facts)[:, 1].mean() / facts.h0 - 1.0) < 0.05
 
 
 @pytest.mark.xfail(strict=True, reason=(
@@ -81,8 +81,8 @@ def test_gauge_depth_is_h0(uniform_run):
 def test_approach_flow_is_flat_across_the_section(uniform_run):
     """Wall bands against the centreline, both read as the highest particle + dp/2 (the same
     measure, so its own bias cancels), time means over the settled flow: within 1 dp."""
-    rows, info, _ = uniform_run
-    late = settled(rows, info)
+    rows, facts, _ = uniform_run
+    late = settled(rows, facts)
     inner, outer, centre = late[:, 4].mean(), late[:, 5].mean(), late[:, 6].mean()
     assert abs(inner - centre) < DP and abs(outer - centre) < DP, (inner, outer, centre)
 
@@ -90,9 +90,9 @@ def test_approach_flow_is_flat_across_the_section(uniform_run):
 def test_mean_velocity_is_q_over_the_wetted_area(uniform_run):
     """The band's mean velocity against Q / A with A the wetted area the flow really has (its
     particles' volume per length, so the gap the wall particles keep is not counted): 3%."""
-    rows, info, _ = uniform_run
-    late = settled(rows, info)
-    assert abs(late[:, 8].mean() / (info["discharge"] / late[:, 7].mean()) - 1.0) < 0.03
+    rows, facts, _ = uniform_run
+    late = settled(rows, facts)
+    assert abs(late[:, 8].mean() / (facts.discharge / late[:, 7].mean()) - 1.0) < 0.03
 
 
 def test_no_leak_through_the_wall(uniform_run):

@@ -133,7 +133,7 @@ def settled_simulation(dp: float, settle: float, pair_loop: str = "symmetric",
     while sim.steps < WARMUP_STEPS or sim.time < settle:
         sim.step()
     scene_info = {"scene": config.scene.name, "dp_m": dp, "copies": int(copies),
-                  "fluid_particles": int(setup.info["fluid_particles"]), "settled_s": sim.time}
+                  "fluid_particles": int(setup.facts.fluid_particles), "settled_s": sim.time}
     return sim, scene_info
 
 

@@ -1,14 +1,16 @@
 """Replay a finished conduit run's steady-state detection with another window length.
 
 Steadiness is a function of the probe record alone: the same signals (the surface elevations of
-the gauge and bend sections and the gauge depth), the same tolerance, the same earliest stop
-and the same restarts while the gauge match may still change the inflow (sphflow.runner
-.Recorder). A run file keeps that record up to the run's stop, so the detection can be run
-again on it with a window W' instead of the run's W, and the results recomputed over the new
-steady window with the runner's own summary (:mod:`.summary`). With W' = W the replay must give
-back the run's own steady_from, class, angles, xi and gauge depth (tests/test_steady_replay.py);
-with W' < W it says when a run with the shorter window would have stopped and what it would
-have reported. A window longer than the run's cannot be replayed past the recorded stop.
+the gauge and bend sections and the gauge depth), the same tolerance, the same earliest stop and
+the same restarts while the gauge match may still change the inflow
+(sphflow.runner.Recorder, with the watched sections and times of
+sphflow.scenes.steady_watch). A run file keeps that record up to the run's stop, so the
+detection can be run again on it with a window W' instead of the run's W, and the results
+recomputed over the new steady window with the runner's own summary (:mod:`.summary`). With W' =
+W the replay must give back the run's own steady_from, class, angles, xi and gauge depth
+(tests/test_steady_replay.py); with W' < W it says when a run with the shorter window would have
+stopped and what it would have reported. A window longer than the run's cannot be replayed past
+the recorded stop.
 
 What a replay leaves out: the gauge discharge of each sample is not in the run file, so the
 achieved discharge and Froude number are not recomputed; the leak share uses the particles
@@ -28,7 +30,7 @@ import xarray as xr
 
 from ..config import RunConfig
 from ..hydraulics import flow_area
-from ..scenes.conduit import TRANSITS_BEFORE_STEADY
+from ..scenes.steady_watch import SteadyWatch
 from .steady import first_steady_sample
 from .summary import window_results
 
@@ -95,13 +97,11 @@ class _Record:
         t, scene = config.time, config.scene
         h0 = float(ds.attrs["h0"])
         mean_velocity = float(ds.attrs["prescribed_discharge"]) / flow_area(h0, scene.diameter)
-        centreline = scene.centreline
         sections = scene.sections(config)
         kinds = np.array([sec.kind for sec in sections])
-        watched = np.flatnonzero(np.isin(kinds, ("gauge", "bend")))
-        carry_time = (max(sections[k].s for k in watched) - centreline.s_inflow) / mean_velocity
-        earliest_stop = max(t.min_time, TRANSITS_BEFORE_STEADY * (centreline.s_outflow - centreline.s_inflow)
-                            / mean_velocity)
+        watch = SteadyWatch(scene.centreline, sections, mean_velocity)
+        watched = watch.watched
+        earliest_stop = watch.earliest_stop(t.min_time)
         missing = [name for name in REQUIRED if name not in ds.variables]
         if missing:
             raise ValueError(f"run {ds.attrs.get('run_id', '?')} has no {', '.join(missing)}: not a conduit run file")
@@ -113,7 +113,7 @@ class _Record:
         matching = json.loads(ds.attrs.get("gauge_matching", "") or "{}") if scene.match_gauge else {}
         evidence = json.loads(ds.attrs.get("classification_evidence", "") or "{}")
         return cls(config, arrays, signals, kinds, int(np.flatnonzero(kinds == "gauge")[0]),
-                   first_window_sample(arrays["time"], matching, carry_time),
+                   first_window_sample(arrays["time"], matching, watch.carry_time),
                    int(math.ceil(earliest_stop / t.output_interval)) + 1, mean_velocity, h0,
                    evidence.get("failure_reason", ""), np.asarray(ds["theta"].values, dtype=np.float64),
                    np.asarray(ds["s"].values, dtype=np.float64))

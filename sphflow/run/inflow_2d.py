@@ -127,7 +127,7 @@ def simulate_inflow(config: RunConfig, stop=None) -> InflowResult:
             c = colour_profile(x, np.zeros_like(x), z, volume, xp, 0.0, levels, h, sigma)
             wet = np.flatnonzero(c >= 0.5)
             depths.append(levels[wet[-1]] if len(wet) else np.nan)
-        gap = (z.min() - setup.info["first_wall_layer_z"]) / dp if len(z) else np.nan
+        gap = (z.min() - setup.facts.first_wall_layer_z) / dp if len(z) else np.nan
         rows.append((s.time, np.count_nonzero(vz > speed), depths, gap))
 
     failure = ""

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Generic, TypeVar
 
 import numpy as np
 
@@ -17,15 +18,20 @@ from ..sph.eos import hydrostatic_density
 from ..sph.state import FLUID, WALL, ParticleState
 
 
+Facts = TypeVar("Facts")
+
+
 @dataclass
-class SceneSetup:
-    """A built scene: particles, the domain box, the dimension and scene facts for diagnostics."""
+class SceneSetup(Generic[Facts]):
+    """A built scene: particles, the domain box, the dimension, and what the run and the
+    diagnostics need to know about it: ``facts``, one dataclass per scene family (a conduit's
+    sphflow.scenes.conduit_facts.ConduitFacts, the 2D channel's ChannelFacts, ...)."""
 
     state: ParticleState
     domain_lo: tuple[float, float, float]
     domain_hi: tuple[float, float, float]
     dims: int
-    info: dict = field(default_factory=dict)
+    facts: Facts
     hooks: list = field(default_factory=list)
     """Post-step callables (open boundaries), run in order after every step."""
 

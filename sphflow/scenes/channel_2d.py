@@ -24,6 +24,24 @@ from .conduit import buffer_slices, check_buffer_options
 
 
 @dataclass(frozen=True)
+class ChannelFacts:
+    """What a built 2D channel tells the inflow test that runs it."""
+
+    inflow: BufferInflow
+    """The buffer-zone inflow (a post-step hook)."""
+    outflow: PlaneOutflow
+    """The outflow plane at x = length (a post-step hook)."""
+    column_top: float
+    """Top of the buffer column [m above the bottom's surface]."""
+    rows: int
+    """Rows of particles in the buffer column."""
+    buffer_offset: float
+    """delta_z: gap between the first wall layer and the column [m]."""
+    first_wall_layer_z: float
+    """z of the first (top) layer of bottom wall particles [m]; fluid-to-wall gaps are measured from it."""
+
+
+@dataclass(frozen=True)
 class Channel2D:
     name: ClassVar[str] = "channel_2d"
     dims: ClassVar[int] = 2
@@ -78,7 +96,7 @@ class Channel2D:
 
         return channel_2d_count(self, config)
 
-    def build(self, config: RunConfig) -> SceneSetup:
+    def build(self, config: RunConfig) -> SceneSetup[ChannelFacts]:
         f, num, t = config.fluid, config.numerics, config.time
         dp = num.dp
         layers = wall_layers(num.coef_h)
@@ -114,8 +132,6 @@ class Channel2D:
         inflow = BufferInflow(0.0, float(slice_x[-1]), template_yz, template_rho, self.velocity, dp, mass,
                               mode=self.inflow_mode, buffer_length=buffer_length)
         outflow = PlaneOutflow((self.length, 0.0, 0.0), (1.0, 0.0, 0.0))
-        info = {"inflow": inflow, "outflow": outflow, "column_top": top, "rows": rows,
-                "buffer_offset": offset, "first_wall_layer_z": -0.5 * dp}
-        setup = SceneSetup(state, tuple(lo), tuple(hi), 2, info)
-        setup.hooks = [outflow, inflow]
-        return setup
+        facts = ChannelFacts(inflow, outflow, column_top=top, rows=rows, buffer_offset=offset,
+                             first_wall_layer_z=-0.5 * dp)
+        return SceneSetup(state, tuple(lo), tuple(hi), 2, facts, [outflow, inflow])

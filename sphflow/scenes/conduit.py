@@ -25,8 +25,10 @@ from ..sph.eos import hydrostatic_density
 from ..sph.open_boundaries import BufferInflow, PlaneOutflow
 from ..sph.state import BUFFER, FLUID, GONE, WALL, ParticleState
 from .base import SceneSetup, check_positive, wall_layers
+from .conduit_facts import ConduitFacts
 from .gauge_matching import Column, GaugeDepthController, full_rows_column, row_top, uniform_velocity_column
 from .pipe_geometry import Centreline, sweep_section, wall_ring, water_column
+from .steady_watch import TRANSITS_BEFORE_STEADY, SteadyWatch
 
 #: Slices in the recycled buffer column: the kernel support (2h) plus two, so that fluid at
 #: the inflow section always sees a full support of buffer particles upstream.
@@ -147,34 +149,27 @@ def check_inflow_fields(scene, config: RunConfig) -> None:
                 "an integer in [1, 10]", integer=True)
 
 
-#: A conduit run may stop as steady no sooner than this many transits of its whole domain
-#: (sphflow.runner.Recorder): the probes can look steady while the front is still on its way out.
-TRANSITS_BEFORE_STEADY = 1.5
-
-
 def run_time_needed(scene, config: RunConfig) -> tuple[float, str]:
     """Shortest t_end [s] in which a conduit run can become steady, and why.
 
-    The inflow must be carried past the farthest watched section (the gauge and the bend
-    sections), and two steady windows must follow; and the runner stops no sooner than
-    TRANSITS_BEFORE_STEADY transits of the whole domain. Speeds are the uniform flow's V0 =
-    Q / A(h0); the geometry comes from the scene's centreline and sections alone (nothing is
-    built).
+    The inflow must be carried past the farthest watched section, and two steady windows must
+    follow; and a run stops no sooner than its earliest stop (sphflow.scenes.steady_watch).
+    Speeds are the uniform flow's V0 = Q / A(h0); the geometry comes from the scene's
+    centreline and sections alone (nothing is built).
     """
     D = scene.diameter
     h0 = scene.h0_over_D * D
     velocity = float(discharge_from_froude(scene.froude, h0, D, config.fluid.gravity) / flow_area(h0, D))
-    c = scene.centreline
-    watched = [sec.s for sec in scene.sections(config) if sec.kind in ("gauge", "bend")]
-    carry = (max(watched) - c.s_inflow) / velocity
+    watch = SteadyWatch(scene.centreline, scene.sections(config), velocity)
+    carry = watch.carry_time
     windows = 2.0 * config.time.steady_window
-    transit = TRANSITS_BEFORE_STEADY * (c.s_outflow - c.s_inflow) / velocity
+    transit = watch.transits_before_steady
     if transit >= carry + windows:
-        return transit, (f"{TRANSITS_BEFORE_STEADY:g} transits of the {c.s_outflow - c.s_inflow:.3g} m domain at "
+        return transit, (f"{TRANSITS_BEFORE_STEADY:g} transits of the {watch.domain_length:.3g} m domain at "
                          f"V0 = {velocity:.3g} m/s before a run may stop as steady")
-    return carry + windows, (f"the inflow reaches the last watched section, at s = {max(watched):.3g} m from the "
-                             f"bend start, after {carry:.3g} s at V0 = {velocity:.3g} m/s, then two steady windows "
-                             f"of {config.time.steady_window:g} s")
+    return carry + windows, (f"the inflow reaches the last watched section, at s = {watch.last_watched_s:.3g} m "
+                             f"from the bend start, after {carry:.3g} s at V0 = {velocity:.3g} m/s, then two "
+                             f"steady windows of {config.time.steady_window:g} s")
 
 
 def check_run_length(scene, config: RunConfig) -> None:
@@ -220,7 +215,7 @@ def max_conduit_speed(scene, config: RunConfig, drop: float) -> float:
 
 
 def build_conduit(config: RunConfig, centreline: Centreline, inflow: InflowSpec,
-                  sections: list[Section]) -> SceneSetup:
+                  sections: list[Section]) -> SceneSetup[ConduitFacts]:
     f, num, t = config.fluid, config.numerics, config.time
     dp, D = num.dp, inflow.diameter
     mass = f.rho0 * dp**3
@@ -291,25 +286,19 @@ def build_conduit(config: RunConfig, centreline: Centreline, inflow: InflowSpec,
     z_out = float(centreline.invert_z(s_out))
     outflow_hook = PlaneOutflow((float(px), float(py), z_out), (float(tx), float(ty), -slope))
     probe = SectionProbe(centreline, D, dp, num.h, sections, f.rho0, f.tait_b, f.gamma, f.gravity)
-    info = {
-        "centreline": centreline, "diameter": D, "h0": inflow.h0, "discharge": inflow.discharge,
-        "mean_velocity": inflow.discharge / flow_area(inflow.h0, D), "buffer_velocity": velocity,
-        "buffer_rows": column.rows, "buffer_offset": inflow.buffer_offset, "inflow": inflow_hook,
-        "outflow": outflow_hook, "probe": probe, "sections": sections,
-        "particles_per_buffer_slice": len(template), "wall_particles": len(walls),
-    }
-    # How long a change of the inflow takes to be carried past the farthest section whose
-    # steadiness counts (the gauge and the bend sections): the runner holds steady-state
-    # detection that long after the gauge match's last change.
-    watched = [sec.s for sec in sections if sec.kind in ("gauge", "bend")]
-    info["carry_time"] = (max(watched) - centreline.s_inflow) / info["mean_velocity"]
-    setup = SceneSetup(state, tuple(lo), tuple(hi), 3, info)
-    setup.hooks = [outflow_hook, inflow_hook]
+    mean_velocity = inflow.discharge / flow_area(inflow.h0, D)
+    hooks = [outflow_hook, inflow_hook]
+    controller = None
     if inflow.match_gauge:
-        controller = gauge_controller(config, centreline, inflow, inflow_hook, sections, info["carry_time"])
-        setup.hooks.append(controller)
-        info["gauge_controller"] = controller
-    return setup
+        carry_time = SteadyWatch(centreline, sections, mean_velocity).carry_time
+        controller = gauge_controller(config, centreline, inflow, inflow_hook, sections, carry_time)
+        hooks.append(controller)
+    facts = ConduitFacts(
+        centreline=centreline, diameter=D, h0=inflow.h0, discharge=inflow.discharge, mean_velocity=mean_velocity,
+        buffer_velocity=velocity, buffer_rows=column.rows, buffer_offset=inflow.buffer_offset,
+        particles_per_buffer_slice=len(template), wall_particles=len(walls), inflow=inflow_hook,
+        outflow=outflow_hook, probe=probe, sections=sections, gauge_controller=controller)
+    return SceneSetup(state, tuple(lo), tuple(hi), 3, facts, hooks)
 
 
 def gauge_controller(config: RunConfig, centreline: Centreline, inflow: InflowSpec, inflow_hook,

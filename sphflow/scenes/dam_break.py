@@ -15,6 +15,18 @@ from .base import SceneSetup, build_state, check_dims, check_positive, check_res
 
 
 @dataclass(frozen=True)
+class DamBreakFacts:
+    """What a built dam break tells its check."""
+
+    column_width: float
+    """L: width of the water column [m]."""
+    column_height: float
+    """Height of the water column [m]."""
+    tank_length: float
+    """Inner length of the tank [m]."""
+
+
+@dataclass(frozen=True)
 class DamBreak2D:
     name: ClassVar[str] = "dam_break_2d"
     dims: int = 2
@@ -39,7 +51,7 @@ class DamBreak2D:
         """Free-fall speed sqrt(2 g H) from the top of the column."""
         return math.sqrt(2.0 * config.fluid.gravity * self.column_width * self.column_height_ratio)
 
-    def build(self, config: RunConfig) -> SceneSetup:
+    def build(self, config: RunConfig) -> SceneSetup[DamBreakFacts]:
         dp = config.numerics.dp
         L = self.column_width
         H = L * self.column_height_ratio
@@ -49,5 +61,4 @@ class DamBreak2D:
         walls = open_tank_walls((0, 0, 0), (length, 0, top), dp, layers, 2)
         state = build_state(config, fluid, walls, free_surface_z=H)
         pad = (layers + 1) * dp
-        return SceneSetup(state, (-pad, -dp, -pad), (length + pad, dp, top + H), 2,
-                          {"column_width": L, "column_height": H, "tank_length": length})
+        return SceneSetup(state, (-pad, -dp, -pad), (length + pad, dp, top + H), 2, DamBreakFacts(L, H, length))

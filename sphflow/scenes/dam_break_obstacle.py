@@ -29,6 +29,14 @@ from .base import (SceneSetup, build_state, check_dims, check_positive, check_re
 
 
 @dataclass(frozen=True)
+class ObstacleFacts:
+    """What a built obstacle dam break tells the benchmark."""
+
+    fluid_particles: int
+    """Fluid particles of all copies together."""
+
+
+@dataclass(frozen=True)
 class DamBreakObstacle:
     name: ClassVar[str] = "dam_break_obstacle"
     dims: int = 3
@@ -57,7 +65,7 @@ class DamBreakObstacle:
     def max_flow_speed(self, config: RunConfig) -> float:
         return math.sqrt(2.0 * config.fluid.gravity * self.water[2])
 
-    def build(self, config: RunConfig) -> SceneSetup:
+    def build(self, config: RunConfig) -> SceneSetup[ObstacleFacts]:
         dp = config.numerics.dp
         layers = wall_layers(config.numerics.coef_h)
         tank = np.array(self.tank, dtype=float)
@@ -77,4 +85,4 @@ class DamBreakObstacle:
         pad = (layers + 1) * dp
         lo = (-pad, -pad, -pad)
         hi = ((self.copies - 1) * pitch + tank[0] + pad, tank[1] + pad, 2.0 * tank[2])
-        return SceneSetup(state, lo, hi, 3, {"fluid_particles": len(fluid) * self.copies})
+        return SceneSetup(state, lo, hi, 3, ObstacleFacts(fluid_particles=len(fluid) * self.copies))

@@ -24,6 +24,7 @@ from ..diagnostics.sections import Section
 from .base import SceneSetup, check_positive, wall_layers
 from .conduit import (ConduitInflow, build_conduit, check_inflow_fields, check_run_length, max_conduit_speed,
                       resolve_inflow)
+from .conduit_facts import ConduitFacts
 from .pipe_geometry import Centreline
 
 
@@ -94,7 +95,7 @@ class PipeBend(ConduitInflow):
                 out.append(Section(s, math.nan, "downstream"))
         return out
 
-    def build(self, config: RunConfig) -> SceneSetup:
+    def build(self, config: RunConfig) -> SceneSetup[ConduitFacts]:
         return build_conduit(config, self.centreline, resolve_inflow(self, config), self.sections(config))
 
     def particle_estimate(self, config: RunConfig):

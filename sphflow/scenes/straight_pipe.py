@@ -16,6 +16,7 @@ from ..diagnostics.sections import Section
 from .base import SceneSetup
 from .conduit import (ConduitInflow, build_conduit, check_inflow_fields, check_run_length, max_conduit_speed,
                       resolve_inflow)
+from .conduit_facts import ConduitFacts
 from .pipe_bend import check_reach
 from .pipe_geometry import Centreline
 
@@ -47,7 +48,7 @@ class StraightPipe(ConduitInflow):
         mid = -0.5 * self.length
         return [Section(mid, math.nan, "upstream"), Section(-self.gauge_distance, math.nan, "gauge")]
 
-    def build(self, config: RunConfig) -> SceneSetup:
+    def build(self, config: RunConfig) -> SceneSetup[ConduitFacts]:
         return build_conduit(config, self.centreline, resolve_inflow(self, config), self.sections(config))
 
     def particle_estimate(self, config: RunConfig):

@@ -16,6 +16,16 @@ from .base import SceneSetup, build_state, check_dims, check_positive, check_res
 
 
 @dataclass(frozen=True)
+class TankFacts:
+    """What a built hydrostatic tank tells its check."""
+
+    free_surface_z: float
+    """Level of the water surface at rest [m]."""
+    inner_hi: tuple[float, float, float]
+    """Upper corner of the tank's inside (x, y, rim z) [m]; the lower corner is the origin."""
+
+
+@dataclass(frozen=True)
 class HydrostaticTank:
     name: ClassVar[str] = "hydrostatic_tank"
     dims: int = 2
@@ -41,7 +51,7 @@ class HydrostaticTank:
         """Long-wave celerity sqrt(g H): the fastest motion a settling column can have."""
         return math.sqrt(config.fluid.gravity * self.water_depth)
 
-    def build(self, config: RunConfig) -> SceneSetup:
+    def build(self, config: RunConfig) -> SceneSetup[TankFacts]:
         dp = config.numerics.dp
         layers = wall_layers(config.numerics.coef_h)
         breadth = self.breadth if self.dims == 3 else 0.0
@@ -52,4 +62,4 @@ class HydrostaticTank:
         pad = (layers + 1) * dp
         lo = (-pad, -pad if self.dims == 3 else -dp, -pad)
         hi = (self.width + pad, breadth + pad if self.dims == 3 else dp, top + self.water_depth)
-        return SceneSetup(state, lo, hi, self.dims, {"free_surface_z": self.water_depth, "inner_hi": (self.width, breadth, top)})
+        return SceneSetup(state, lo, hi, self.dims, TankFacts(self.water_depth, (self.width, breadth, top)))

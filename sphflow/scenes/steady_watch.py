@@ -1,0 +1,77 @@
+"""Which sections a conduit run's steadiness is judged on, and the times that follow from where they lie.
+
+A conduit run is steady when the surface elevations at the watched sections (the gauge and the
+bend sections) and the gauge depth have stopped changing (sphflow.diagnostics.steady; docs/method.md). From where the
+watched sections lie follow two times. The scene check (the shortest t_end that can become
+steady), the gauge-depth match (how long to wait after a change), the run's recorder and the
+steady-window replay of a run file all take them from here:
+
+- the carry time: how long a change of the inflow takes to be carried past the farthest
+  watched section; for that long after the gauge match's last change no window counts as
+  steady;
+- the earliest stop: no sooner than TRANSITS_BEFORE_STEADY transits of the whole domain, since
+  the probes can look steady while the front is still on its way to the outflow.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from ..diagnostics.sections import Section
+from .pipe_geometry import Centreline
+
+#: The section kinds whose steadiness counts.
+WATCHED_KINDS = ("gauge", "bend")
+
+#: A conduit run may stop as steady no sooner than this many transits of its whole domain.
+TRANSITS_BEFORE_STEADY = 1.5
+
+
+@dataclass(frozen=True)
+class SteadyWatch:
+    """The watched sections of a conduit and the carry and transit times at ``velocity``."""
+
+    centreline: Centreline
+    sections: Sequence[Section]
+    velocity: float
+    """Mean inflow velocity Q / A(h0) [m/s] that carries a change downstream."""
+
+    @property
+    def watched(self) -> np.ndarray:
+        """Indices of the watched sections among ``sections``."""
+        return np.flatnonzero(np.isin([sec.kind for sec in self.sections], WATCHED_KINDS))
+
+    @property
+    def last_watched_s(self) -> float:
+        """Arc length of the farthest watched section [m from the bend start]."""
+        return max(self.sections[k].s for k in self.watched)
+
+    @property
+    def carry_time(self) -> float:
+        """Time [s] for a change at the inflow section to reach the farthest watched section."""
+        return (self.last_watched_s - self.centreline.s_inflow) / self.velocity
+
+    @property
+    def domain_length(self) -> float:
+        """Centreline length from the inflow to the outflow section [m]."""
+        return self.centreline.s_outflow - self.centreline.s_inflow
+
+    @property
+    def transit_time(self) -> float:
+        """Time [s] for the flow to cross the whole domain once."""
+        return self.domain_length / self.velocity
+
+    @property
+    def transits_before_steady(self) -> float:
+        """TRANSITS_BEFORE_STEADY transits of the whole domain [s]: no run stops as steady sooner."""
+        return TRANSITS_BEFORE_STEADY * self.transit_time
+
+    def earliest_stop(self, min_time: float) -> float:
+        """The earliest simulated time [s] at which a run may stop as steady (time.min_time at least)."""
+        return max(min_time, self.transits_before_steady)
+
+
+__all__ = ["WATCHED_KINDS", "TRANSITS_BEFORE_STEADY", "SteadyWatch"]
