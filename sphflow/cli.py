@@ -5,7 +5,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -50,72 +49,31 @@ def _check(args) -> int:
 def _run(args) -> int:
     from .config import run_id
     from .io.runfile import read_run_file
-    from .runner import run_one
+    from .run import run_kind_of
     from .scenefile import load_scene_file, parse_override
-    from .scenes.conduit import is_inflow_test, require_run_scene
 
     check_checkpoint_every(args.checkpoint_every)
     overrides = dict(parse_override(text) for text in args.set or [])
     config = load_scene_file(args.scene_file, overrides)  # every error before any compute
-    require_run_scene(config)
+    kind = run_kind_of(config)
     rid = run_id(config)
     out = Path(args.out)
     path = out / f"{rid}.nc"
     print(f"run {rid}: {config.scene.name} from {args.scene_file}, dp = {config.numerics.dp} m, "
           f"alpha = {config.numerics.alpha}, t_end <= {config.time.t_end} s")
-    flow_class = run_one(config, path, out / f"{rid}.log", reference_profile=args.reference, progress=True,
-                         checkpoint_every=args.checkpoint_every, resume=not args.fresh)
+    outcome = kind.run(config, path, out / f"{rid}.log", reference_profile=args.reference, progress=True,
+                       checkpoint_every=args.checkpoint_every, resume=not args.fresh)
     ds = read_run_file(path)
-    fmt = lambda v, unit="": "-" if v != v else f"{v:.4g}{unit}"
-    rate = ds.attrs["particle_steps_per_second"]
-    if is_inflow_test(config):
-        return _print_inflow_run(ds, flow_class, path, fmt, rate)
-    evidence = json.loads(ds.attrs.get("classification_evidence", "{}"))
-    print(f"class            {flow_class}")
-    if ds.attrs.get("failure_reason"):
-        print(f"reason           {ds.attrs['failure_reason']}")
-    elif flow_class == "inconclusive":
-        print(f"reason           {evidence.get('reason', '')}")
-    print(f"beta (invert)    {fmt(float(ds['beta_invert']), ' deg')}  the paper's beta: the wave that crossed the "
-          f"crown reaches the invert")
-    print(f"beta (crown)     {fmt(float(ds['beta_crown']), ' deg')}  the outer-wall wave reaches the crown")
-    print(f"xi               {fmt(float(ds['xi']))}")
-    xi_warning = evidence.get("xi_warning")
-    if xi_warning:
-        print(f"                 warning: {xi_warning}")
-    print(f"cv_rmse          {fmt(float(ds['cv_rmse']))}")
-    print(f"steady from      {fmt(float(ds['steady_from']), ' s')} (simulated {ds.attrs['simulated_time_s']:.3g} s)")
-    print(f"gauge depth      {fmt(float(ds['gauge_depth_mean']), ' m')} (h0 = {ds.attrs['h0']:.4g} m; achieved "
-          f"h0/D = {fmt(float(ds['h0_over_D_achieved']))}, Fr0 = {fmt(float(ds['froude_achieved']))})")
-    print(f"discharge        {fmt(float(ds['discharge_mean']), ' m3/s')} (Q = {ds.attrs['prescribed_discharge']:.4g} m3/s)")
-    match = json.loads(ds.attrs.get("gauge_matching", "{}"))
-    if match:
-        detail = f", {match['corrections']} correction(s), from {match['started_from']}" if "corrections" in match else ""
-        print(f"gauge match      {match['outcome']}: {match['particles_per_slice']} particles per buffer slice{detail}")
-    print(f"wall time        {ds.attrs['wall_time_s']:.1f} s, {ds.attrs['steps']} steps, "
-          f"{ds.attrs['particles']} particles, {rate:.3g} particle-steps/s")
-    resumed = json.loads(ds.attrs.get("resumed_at_s", "[]"))
-    if resumed:
-        print(f"resumed          from checkpoints at t = {', '.join(f'{t:.4g}' for t in resumed)} s")
+    for line in kind.summary_lines(ds, outcome):
+        print(line)
     print(f"wrote {path}")
-    return _run_verdict(flow_class, float(ds["gauge_met"]), config.scene.gauge_tolerance)
+    for warning in kind.warnings(ds, outcome, config):
+        print(f"sphflow: warning: {warning}", file=sys.stderr)
+    return EXIT_INCONCLUSIVE if outcome == "inconclusive" else 0
 
 
 #: Exit status of ``sphflow run`` when the run could not establish its class.
 EXIT_INCONCLUSIVE = 3
-
-
-def _run_verdict(flow_class: str, gauge_met: float, tolerance: float) -> int:
-    """Warnings for an answer the run could not establish or that belongs to another inflow."""
-    if gauge_met == 0.0:
-        print(f"sphflow: warning: the achieved gauge depth misses h0 by more than scene.gauge_tolerance = "
-              f"{tolerance:g}: the class belongs to the achieved h0/D and Fr0 above, not to the nominal ones",
-              file=sys.stderr)
-    if flow_class == "inconclusive":
-        print("sphflow: warning: the run could not establish its flow class (see reason); run it longer "
-              "(--set time.t_end=...) or finer", file=sys.stderr)
-        return EXIT_INCONCLUSIVE
-    return 0
 
 
 def _run_locked(args) -> int:
@@ -143,31 +101,16 @@ def _check_run_inputs(args) -> Path:
     from .config import run_id
     from .memory import check_memory
     from .outdir import check_out_dir
+    from .run import run_kind_of
     from .scenefile import load_scene_file, parse_override
-    from .scenes.conduit import require_run_scene
 
     check_checkpoint_every(args.checkpoint_every)
     overrides = dict(parse_override(text) for text in args.set or [])
     config = load_scene_file(args.scene_file, overrides)
-    require_run_scene(config)
+    run_kind_of(config)  # a scene with a run file
     check_memory(config, str(args.scene_file))
     out = check_out_dir(args.out)
     return out / f"{run_id(config)}.nc"
-
-
-def _print_inflow_run(ds, outcome: str, path: Path, fmt, rate: float) -> int:
-    """The summary of a 2D inflow test run (run kind inflow_2d)."""
-    print(f"outcome          {outcome}")
-    if ds.attrs.get("failure_reason"):
-        print(f"reason           {ds.attrs['failure_reason']}")
-    print(f"bouncing         {fmt(float(ds['mean_bouncing']))} fluid particles moving up faster than "
-          f"{ds.attrs['bounce_speed_m_s']:.3g} m/s (mean from t = {ds.attrs['settle_time_s']:.3g} s)")
-    print(f"smallest gap     {fmt(float(ds['smallest_gap_dp']), ' dp')} from fluid to the first wall layer")
-    print(f"depth            {fmt(float(ds['depth_mid']), ' m')} at mid-channel")
-    print(f"wall time        {ds.attrs['wall_time_s']:.1f} s, {ds.attrs['steps']} steps, "
-          f"{ds.attrs['particles']} particles, {rate:.3g} particle-steps/s")
-    print(f"wrote {path}")
-    return 0
 
 
 def _pipeline(args) -> int:

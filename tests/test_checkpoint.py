@@ -28,7 +28,8 @@ import pytest
 from sphflow.config import run_id
 from sphflow.io import checkpoint as ckpt
 from sphflow.io.runfile import read_run_file
-from sphflow.runner import Recorder, run_one
+from sphflow.run import run_one
+from sphflow.run.recorder import Recorder
 from sphflow.scenefile import load_scene_file
 from test_runner import tiny_bend
 
@@ -297,12 +298,12 @@ def test_sigterm_stops_sphflow_run_at_a_step_end_with_a_checkpoint_and_it_resume
 
 
 def test_a_signal_the_process_ignores_stays_ignored_and_handlers_are_restored():
-    from sphflow.runner import _StopSignals
+    from sphflow.run.stop_signals import StopSignals
 
     before = signal.getsignal(signal.SIGTERM)
     previous_int = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        with _StopSignals() as signals:
+        with StopSignals() as signals:
             assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
             assert signal.getsignal(signal.SIGTERM) == signals._handle
             os.kill(os.getpid(), signal.SIGTERM)

@@ -233,7 +233,7 @@ def test_conduit_copies_the_state_to_the_host_only_when_a_reader_is_due():
     other summation order; the open boundaries' decisions and the new slices' slots are exact,
     which the layout check confirms)."""
     from sphflow.config import FluidConfig
-    from sphflow.runner import Recorder
+    from sphflow.run.recorder import Recorder
     from sphflow.scenes import StraightPipe
 
     steps, checkpoint_after = 16, 5

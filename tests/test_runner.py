@@ -21,7 +21,7 @@ from sphflow.io.gauge_cache import GaugeCache, inflow_key
 from sphflow.io.runfile import read_run_file
 from sphflow.io.runlog import read_summaries
 from sphflow.study.cost import estimate_run
-from sphflow.runner import run_one
+from sphflow.run import run_one
 from sphflow.scenefile import config_from_mapping
 from sphflow.hydraulics import discharge_from_froude
 from sphflow.scenes import PipeBend

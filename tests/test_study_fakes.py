@@ -1,4 +1,4 @@
-"""Cheap stand-ins for sphflow.runner.run_one, importable by dask workers (no tests here).
+"""Cheap stand-ins for sphflow.run.run_one, importable by dask workers (no tests here).
 
 Each writes a valid run file with sphflow.io after a short sleep, and records its call in a
 ledger file so that tests can tell which runs were computed by which sweep. Behaviour is set

@@ -8,5 +8,5 @@
 Each check runs a scene against a reference it cannot be tuned to and returns the comparison as
 plain data (the tests assert on it); its ``check`` function writes that data and a picture
 (plotted with sphflow.report.figures) and prints what it found (``sphflow check NAME``). No
-production run goes through here: a study's runs are sphflow.runner and sphflow.run.
+production run goes through here: a study's runs are sphflow.run.
 """

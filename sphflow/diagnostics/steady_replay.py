@@ -3,7 +3,7 @@
 Steadiness is a function of the probe record alone: the same signals (the surface elevations of
 the gauge and bend sections and the gauge depth), the same tolerance, the same earliest stop and
 the same restarts while the gauge match may still change the inflow
-(sphflow.runner.Recorder, with the watched sections and times of
+(sphflow.run.recorder.Recorder, with the watched sections and times of
 sphflow.scenes.steady_watch). A run file keeps that record up to the run's stop, so the
 detection can be run again on it with a window W' instead of the run's W, and the results
 recomputed over the new steady window with the runner's own summary (:mod:`.summary`). With W' =

@@ -10,7 +10,7 @@ same run (same ``run_id``) loads it and goes on from there; with the same numba 
 and the same compiled kernels the resumed run is the uninterrupted run, bit for bit
 (tests/test_checkpoint.py; kernels compiled afresh and kernels loaded from numba's cache
 differ at round-off). Ctrl-C and SIGTERM make the runner write one at the end of the step
-under way before it stops (runner._StopSignals).
+under way before it stops (sphflow.run.stop_signals).
 
 The file is a pickle (the run is a graph of Python objects and numpy arrays; a hand-written
 format would have to follow every class that holds state). It sits beside the run file as
@@ -34,7 +34,7 @@ from pathlib import Path
 from ..data import package_folder
 from .runfile import atomic_write, package_versions
 
-#: Bumped whenever what a checkpoint holds changes shape (2: a runner.RunState).
+#: Bumped whenever what a checkpoint holds changes shape (2: a RunState, sphflow.run.run_state).
 FORMAT = 2
 
 #: Default wall seconds between checkpoints: the 4.5 mm pipe bend (360k slots, 92 MB) is

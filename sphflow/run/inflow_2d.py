@@ -14,7 +14,7 @@ the channel (t >= ``settle_time``):
 
 :func:`simulate_inflow` runs a channel_2d configuration and measures it; :func:`run_inflow_one`
 is one run of a study end to end: simulate, measure, write the run file (the ``inflow_2d``
-kind, sphflow.io.inflow_runfile). :func:`sphflow.runner.run_one` hands a channel_2d
+kind, sphflow.io.inflow_runfile). :func:`sphflow.run.run_one` hands a channel_2d
 configuration here, so a study of the inflow test (studies/inflow_2d.toml) is swept, resumed
 and aggregated like any other study. These runs take minutes, so they write no checkpoint: a
 run that is stopped starts again from t = 0, and its file is written atomically at the end, so

@@ -81,21 +81,6 @@ class ConduitInflow:
     """Start with the upstream reach filled with the uniform-flow state (the seed starts empty)."""
 
 
-def is_inflow_test(config: RunConfig) -> bool:
-    """A channel_2d run: the seed's 2D inflow test, run and filed as its own run kind."""
-    return config.scene.name == "channel_2d"
-
-
-def require_run_scene(config: RunConfig) -> None:
-    """A run (``sphflow run``, a study, run_one) needs a scene with a run file: a conduit, or the
-    2D inflow channel. Checked before any compute."""
-    if not (isinstance(config.scene, ConduitInflow) or is_inflow_test(config)):
-        raise ConfigError(
-            f"scene.name = {config.scene.name!r} is not allowed here: allowed pipe_bend, straight_pipe or "
-            f"channel_2d (the 2D inflow test), the scenes with a run file; the other verification scenes run "
-            f"with `sphflow check`")
-
-
 @dataclass(frozen=True)
 class InflowSpec:
     """The inflow a conduit scene asks for, resolved to numbers."""

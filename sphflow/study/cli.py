@@ -57,7 +57,7 @@ def add_execution_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--retries", type=int, metavar="N",
                    help="re-tries of a run after an infrastructure failure (default: the study's, 2)")
     p.add_argument("--run-function", metavar="MODULE:FUNCTION",
-                   help="call this instead of sphflow.runner:run_one (same signature; for tests and other solvers)")
+                   help="call this instead of sphflow.run:run_one (same signature; for tests and other solvers)")
     add_checkpoint_option(p)
 
 

@@ -3,7 +3,7 @@
 Both executors take :class:`RunTask` objects and give back :class:`RunOutcome` objects as the
 runs finish, so the sweep neither knows nor cares where a run happened. The work itself is
 :func:`execute_run`, the same function in both: it calls the run function (by default
-``sphflow.runner.run_one``, imported lazily on the worker), which writes the run file
+``sphflow.run.run_one``, imported lazily on the worker), which writes the run file
 atomically, and then checks that file. Workers write their own files; the client only tracks
 outcomes. While the run function runs, :func:`execute_run` holds the run's lock file
 (sphflow.study.lock), so that two sweeps of one results folder never compute the same run: a
@@ -91,8 +91,8 @@ class RunFileError(RuntimeError):
 
 
 def default_run_function() -> Callable:
-    """``sphflow.runner.run_one``, imported only where a run executes."""
-    from ..runner import run_one
+    """``sphflow.run.run_one``, imported only where a run executes."""
+    from ..run import run_one
 
     return run_one
 
@@ -101,7 +101,7 @@ def load_run_function(spec: str) -> Callable:
     """``"package.module:function"`` -> the function (for tests and alternative run functions)."""
     module, sep, name = spec.partition(":")
     if not sep or not module or not name:
-        raise ValueError(f"--run-function {spec!r}: expected MODULE:FUNCTION, e.g. sphflow.runner:run_one")
+        raise ValueError(f"--run-function {spec!r}: expected MODULE:FUNCTION, e.g. sphflow.run:run_one")
     try:
         return getattr(importlib.import_module(module), name)
     except (ImportError, AttributeError) as err:

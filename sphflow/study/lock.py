@@ -10,7 +10,7 @@ it and reports it "in progress elsewhere", ``sphflow run`` refuses with who hold
 
 The lock goes when the run ends, however it ends: returned, raised, Ctrl-C, or SIGTERM (which a
 :class:`RunLock` used in the main thread turns into KeyboardInterrupt while it is held, unless
-the run installs its own handler, as sphflow.runner does). A process killed outright (SIGKILL,
+the run installs its own handler, as sphflow.run.stop_signals does). A process killed outright (SIGKILL,
 a power cut) leaves its lock behind: a lock whose process is gone (same host, and that pid is
 not running, or is running but started at another time, i.e. a reused pid) is taken over, with
 a line in the run's log saying so. A lock held from another host cannot be checked from here;

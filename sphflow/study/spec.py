@@ -469,17 +469,19 @@ def _reject_duplicates(path: Path, runs: list[RunSpec]) -> None:
 def _reject_unsupported_scenes(path: Path, runs: list[RunSpec]) -> None:
     """Every run needs a scene with a run file, and all of one kind: a study file (study.nc)
     holds one kind's results, and conduit runs and inflow tests share none."""
-    from ..scenes.conduit import is_inflow_test, require_run_scene
+    from ..run.kinds import run_kind_of
 
+    first_of_kind = {}
     for run in runs:
         try:
-            require_run_scene(run.config)
+            kind = run_kind_of(run.config)
         except ConfigError as err:
             raise StudyError(f"{path}: case {run.label!r}: {err}") from None
-    kinds = {is_inflow_test(run.config): run for run in runs}
-    if len(kinds) > 1:
-        raise StudyError(f"{path}: case {kinds[True].label!r} is a 2D inflow test (channel_2d) and case "
-                         f"{kinds[False].label!r} a conduit run: put them in separate studies")
+        first_of_kind.setdefault(kind, run)
+    if len(first_of_kind) > 1:
+        (kind, run), (other_kind, other) = list(first_of_kind.items())[:2]
+        raise StudyError(f"{path}: case {run.label!r} is {kind.title} and case {other.label!r} "
+                         f"{other_kind.title}: put them in separate studies")
 
 
 _ONSET_SCENE_FIELDS = ("h0_over_D", "froude", "diameter", "bend_radius", "deflection_deg")

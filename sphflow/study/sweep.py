@@ -73,7 +73,7 @@ def sweep(study: Study, out: str | Path = "results", *, executor=None, run_funct
     """Run the study's missing runs and searches; see the module docstring.
 
     ``executor`` defaults to a :class:`SerialExecutor` with ``run_function`` (which itself
-    defaults to sphflow.runner.run_one); a given executor is used but not closed. With
+    defaults to sphflow.run.run_one); a given executor is used but not closed. With
     ``dry_run`` nothing is computed or written: the decisions are made and returned.
     """
     out = Path(out)
@@ -257,7 +257,7 @@ class _Driver:
                 try:
                     function = default_run_function()
                 except ImportError as err:
-                    self._unsafe_ok = f"sphflow.runner.run_one cannot be imported ({err})"
+                    self._unsafe_ok = f"sphflow.run.run_one cannot be imported ({err})"
                     return self._unsafe_ok
             name = getattr(function, "__qualname__", repr(function))
             self._unsafe_ok = "" if accepts_keyword(function, "allow_unsafe") else f"{name} does not"
