@@ -18,10 +18,10 @@ from sphflow.diagnostics.steady import SteadyDetector, first_steady_sample
 from sphflow.diagnostics.steady_replay import replay, window_halves
 
 ROOT = Path(__file__).resolve().parent.parent
-#: Kept runs of three kinds: the quick study (15 mm, gauge matched), the stability study (15 mm,
-#: a choking run never steady and an inconclusive one) and the 7 mm calibration run (no time
-#: left for the gauge match's second correction).
-KEPT = ["results/quick/runs/1b6a2f2b70f3.nc", "results/stability_15mm/runs/206d668c4333.nc",
+#: Runs kept in git (results/README.md) of three kinds: an onset-search run (15 mm, gauge
+#: matched), the stability study (15 mm, a choking run never steady and an inconclusive one) and
+#: the 7 mm calibration run (no time left for the gauge match's second correction).
+KEPT = ["results/onset_search_15mm/runs/e21d05675426.nc", "results/stability_15mm/runs/206d668c4333.nc",
         "results/stability_15mm/runs/736e67ea19d9.nc", "results/sensitivity_dp/runs/257ceaf9707a.nc"]
 
 
