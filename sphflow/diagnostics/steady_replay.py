@@ -23,7 +23,6 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import xarray as xr
@@ -174,9 +173,3 @@ def window_halves(ds: xr.Dataset) -> tuple[ReplayedRun, ReplayedRun] | None:
     older = _replayed(record, half_s, k, slice(k - 2 * window, k - window), max(1, window // 2))
     newer = _replayed(record, half_s, k, slice(k - window, k), max(1, window // 2))
     return older, newer
-
-
-def replay_file(path: str | Path, windows_s) -> list[ReplayedRun]:
-    with xr.open_dataset(path) as ds:
-        ds.load()
-    return [replay(ds, w) for w in windows_s]
