@@ -29,7 +29,7 @@ import xarray as xr
 
 from ..config import RunConfig
 from ..hydraulics import flow_area
-from ..scenes.steady_watch import SteadyWatch
+from ..scenes.steady_watch import steady_watch_of
 from .steady import first_steady_sample
 from .summary import window_results
 
@@ -98,7 +98,7 @@ class _Record:
         mean_velocity = float(ds.attrs["prescribed_discharge"]) / flow_area(h0, scene.diameter)
         sections = scene.sections(config)
         kinds = np.array([sec.kind for sec in sections])
-        watch = SteadyWatch(scene.centreline, sections, mean_velocity)
+        watch = steady_watch_of(scene, config, scene.centreline, sections, mean_velocity)
         watched = watch.watched
         earliest_stop = watch.earliest_stop(t.min_time)
         missing = [name for name in REQUIRED if name not in ds.variables]

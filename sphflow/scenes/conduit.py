@@ -14,11 +14,11 @@ sphflow.scenes.gauge_matching.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..config import ConfigError, RunConfig, check_range, out_of_range
+from ..config import OMITTED_AT_DEFAULT, ConfigError, RunConfig, check_range, out_of_range
 from ..diagnostics.sections import Section, SectionProbe
 from ..hydraulics import discharge_from_froude, flow_area, hydraulic_depth, supercritical_threshold_fr0
 from ..sph.eos import hydrostatic_density
@@ -28,7 +28,10 @@ from .base import SceneSetup, check_positive, wall_layers
 from .conduit_facts import ConduitFacts
 from .gauge_matching import Column, GaugeDepthController, full_rows_column, row_top, uniform_velocity_column
 from .pipe_geometry import Centreline, sweep_section, wall_ring, water_column
-from .steady_watch import TRANSITS_BEFORE_STEADY, SteadyWatch
+from .steady_watch import TRANSITS_BEFORE_STEADY, SteadyWatch, steady_watch_of
+
+#: How far the start's uniform-flow state reaches (ConduitInflow.prefill_extent).
+PREFILL_EXTENTS = ("upstream", "conduit")
 
 #: Slices in the recycled buffer column: the kernel support (2h) plus two, so that fluid at
 #: the inflow section always sees a full support of buffer particles upstream.
@@ -79,6 +82,12 @@ class ConduitInflow:
     """'recycle' (short column refilled with outflow particles) or 'preload' (column V t_end long)."""
     prefill: bool = True
     """Start with the upstream reach filled with the uniform-flow state (the seed starts empty)."""
+    prefill_extent: str = field(default="upstream", metadata=OMITTED_AT_DEFAULT)
+    """With prefill: 'upstream' fills the reach from the inflow to the bend start; 'conduit'
+    carries the same state (depth h0, speed Q / (n dp^2) along the local axis, hydrostatic
+    density) on through the bend and the downstream reach to the outflow, so that no front has
+    to cross the domain and a run may stop one carry time plus two steady windows after the
+    start (sphflow.scenes.steady_watch)."""
 
 
 @dataclass(frozen=True)
@@ -92,6 +101,7 @@ class InflowSpec:
     column: Column
     mode: str
     prefill: bool
+    prefill_extent: str
     match_gauge: bool
     gauge_tolerance: float
     gauge_corrections: int
@@ -110,6 +120,11 @@ def check_inflow_fields(scene, config: RunConfig) -> None:
                 f"V/sqrt(g A/b) = 1); the buffer-zone inflow is for supercritical flow",
                 context=f"for h0/D = {h0_over_D}")
     check_buffer_options(scene.buffer_offset_dp, scene.inflow_mode)
+    if scene.prefill_extent not in PREFILL_EXTENTS:
+        raise out_of_range("scene.prefill_extent", scene.prefill_extent, " or ".join(map(repr, PREFILL_EXTENTS)))
+    if scene.prefill_extent != "upstream" and scene.prefill is not True:
+        raise ConfigError(f"scene.prefill_extent = {scene.prefill_extent!r} needs scene.prefill = true "
+                          f"(scene.prefill = {scene.prefill!r}): there is nothing to extend")
     offset = scene.buffer_offset_dp
     rows = scene.buffer_rows
     check_range("scene.buffer_rows", rows, lambda v: v >= 0,
@@ -145,11 +160,11 @@ def run_time_needed(scene, config: RunConfig) -> tuple[float, str]:
     D = scene.diameter
     h0 = scene.h0_over_D * D
     velocity = float(discharge_from_froude(scene.froude, h0, D, config.fluid.gravity) / flow_area(h0, D))
-    watch = SteadyWatch(scene.centreline, scene.sections(config), velocity)
+    watch = steady_watch_of(scene, config, scene.centreline, scene.sections(config), velocity)
     carry = watch.carry_time
     windows = 2.0 * config.time.steady_window
-    transit = watch.transits_before_steady
-    if transit >= carry + windows:
+    transit = watch.start_cleared
+    if transit > carry + windows:
         return transit, (f"{TRANSITS_BEFORE_STEADY:g} transits of the {watch.domain_length:.3g} m domain at "
                          f"V0 = {velocity:.3g} m/s before a run may stop as steady")
     return carry + windows, (f"the inflow reaches the last watched section, at s = {watch.last_watched_s:.3g} m "
@@ -186,7 +201,7 @@ def resolve_inflow(scene, config: RunConfig) -> InflowSpec:
     else:
         column = uniform_velocity_column(D, dp, offset, h0, discharge, g)
     match = scene.match_gauge and not scene.buffer_rows and scene.inflow_mode == "recycle"
-    return InflowSpec(D, h0, discharge, offset, column, scene.inflow_mode, scene.prefill, match,
+    return InflowSpec(D, h0, discharge, offset, column, scene.inflow_mode, scene.prefill, scene.prefill_extent, match,
                       scene.gauge_tolerance, scene.gauge_corrections)
 
 
@@ -231,16 +246,7 @@ def build_conduit(config: RunConfig, centreline: Centreline, inflow: InflowSpec,
     buffer = np.stack([bx, by, bz], axis=1)
     buffer_rho = np.tile(template_rho, n_slices)
 
-    if inflow.prefill:
-        section = water_column(D, dp, inflow.h0 + 1e-9 * dp, dp)
-        fluid = sweep_section(centreline, section, s_in, min(0.0, s_out), dp)
-        prefill_velocity = inflow.discharge / (len(section) * dp * dp)
-        _, _, zeta = centreline.locate(fluid[:, 0], fluid[:, 1], fluid[:, 2])
-        fluid_rho = hydrostatic_density(inflow.h0 - zeta, f.rho0, f.tait_b, f.gamma, f.gravity)
-    else:
-        fluid = np.zeros((0, 3))
-        fluid_rho = np.zeros(0)
-        prefill_velocity = 0.0
+    fluid, fluid_v, fluid_rho = prefill_state(config, centreline, inflow)
 
     if inflow.mode == "recycle":
         full = len(water_column(D, dp, D + dp, dp))
@@ -258,11 +264,11 @@ def build_conduit(config: RunConfig, centreline: Centreline, inflow: InflowSpec,
     kind = np.concatenate([np.full(len(fluid), FLUID, np.int8), np.full(len(buffer), BUFFER, np.int8),
                            np.full(len(walls), WALL, np.int8), np.full(spare, GONE, np.int8)])
     rho = np.concatenate([fluid_rho, buffer_rho, np.full(len(walls), f.rho0), np.full(spare, f.rho0)])
-    vx = np.concatenate([np.full(len(fluid), prefill_velocity), np.full(len(buffer), velocity),
-                         np.zeros(len(walls) + spare)])
-    vz = np.concatenate([np.full(len(fluid), -slope * prefill_velocity), np.full(len(buffer), -slope * velocity),
-                         np.zeros(len(walls) + spare)])
-    state = ParticleState(all_points[:, 0], all_points[:, 1], all_points[:, 2], vx, 0.0, vz, rho,
+    rest = np.zeros(len(walls) + spare)
+    vx = np.concatenate([fluid_v[:, 0], np.full(len(buffer), velocity), rest])
+    vy = np.concatenate([fluid_v[:, 1], np.zeros(len(buffer)), rest])
+    vz = np.concatenate([fluid_v[:, 2], np.full(len(buffer), -slope * velocity), rest])
+    state = ParticleState(all_points[:, 0], all_points[:, 1], all_points[:, 2], vx, vy, vz, rho,
                           np.full(len(all_points), mass), kind)
 
     inflow_hook = BufferInflow(x_in, float(slice_x[-1]), template_yz, template_rho, velocity, dp, mass,
@@ -282,8 +288,39 @@ def build_conduit(config: RunConfig, centreline: Centreline, inflow: InflowSpec,
         centreline=centreline, diameter=D, h0=inflow.h0, discharge=inflow.discharge, mean_velocity=mean_velocity,
         buffer_velocity=velocity, buffer_rows=column.rows, buffer_offset=inflow.buffer_offset,
         particles_per_buffer_slice=len(template), wall_particles=len(walls), inflow=inflow_hook,
-        outflow=outflow_hook, probe=probe, sections=sections, gauge_controller=controller)
+        outflow=outflow_hook, probe=probe, sections=sections, gauge_controller=controller,
+        filled_to_outflow=inflow.prefill and inflow.prefill_extent == "conduit",
+        steady_window=t.steady_window)
     return SceneSetup(state, tuple(lo), tuple(hi), 3, facts, hooks)
+
+
+def prefill_reach_end(centreline: Centreline, extent: str) -> float:
+    """Arc length [m] to which the start's uniform-flow state reaches: the bend start, or the outflow."""
+    return centreline.s_outflow if extent == "conduit" else min(0.0, centreline.s_outflow)
+
+
+def prefill_state(config: RunConfig, centreline: Centreline,
+                  inflow: InflowSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions, velocities and densities of the water the run starts with (none without prefill).
+
+    The uniform-flow state: the cross-section lattice up to h0 swept along the centreline from
+    the inflow section to :func:`prefill_reach_end`, every particle moving at V = Q / (n dp^2)
+    (n particles per slice, so the discharge is Q for the lattice, as for the buffer column)
+    along the local axis of the conduit, and its density in hydrostatic balance below h0.
+    """
+    f, dp = config.fluid, config.numerics.dp
+    if not inflow.prefill:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+    section = water_column(inflow.diameter, dp, inflow.h0 + 1e-9 * dp, dp)
+    points = sweep_section(centreline, section, centreline.s_inflow, prefill_reach_end(centreline, inflow.prefill_extent),
+                           dp)
+    speed = inflow.discharge / (len(section) * dp * dp)
+    s, _, zeta = centreline.locate(points[:, 0], points[:, 1], points[:, 2])
+    _, _, tx, ty, _, _ = centreline.frame(s)
+    # the invert falls by the slope per metre of centreline, so the axis is (tx, ty, -S)
+    velocity = speed * np.stack([tx, ty, np.full(len(s), -centreline.slope)], axis=1)
+    rho = hydrostatic_density(inflow.h0 - zeta, f.rho0, f.tait_b, f.gamma, f.gravity)
+    return points, velocity, rho
 
 
 def gauge_controller(config: RunConfig, centreline: Centreline, inflow: InflowSpec, inflow_hook,

@@ -50,11 +50,16 @@ class ConduitFacts:
     """The probed sections: the gauge, then the bend or upstream sections, then downstream ones."""
     gauge_controller: GaugeDepthController | None = None
     """The gauge-depth match (a post-step hook), None when the column is fixed."""
+    filled_to_outflow: bool = False
+    """The run starts with the whole conduit filled (scene.prefill_extent = 'conduit')."""
+    steady_window: float = 0.0
+    """Length of one steady window [s] (time.steady_window)."""
 
     @property
     def watch(self) -> SteadyWatch:
         """The sections whose steadiness counts, with the carry and transit times at V0."""
-        return SteadyWatch(self.centreline, self.sections, self.mean_velocity)
+        return SteadyWatch(self.centreline, self.sections, self.mean_velocity, self.filled_to_outflow,
+                           self.steady_window)
 
 
 __all__ = ["ConduitFacts"]

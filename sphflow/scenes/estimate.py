@@ -29,7 +29,7 @@ import numpy as np
 from ..config import RunConfig
 from ..hydraulics import discharge_from_froude, flow_area
 from .base import wall_layers
-from .pipe_geometry import Centreline, column_count, ring_count, ring_etas, sweep_count
+from .pipe_geometry import EXACT_LIMIT, Centreline, column_count, ring_count, ring_etas, sweep_count, water_column
 
 
 @dataclass(frozen=True)
@@ -77,7 +77,7 @@ def conduit_count(config: RunConfig, centreline: Centreline, scene) -> ParticleC
     inflow fields, sphflow.scenes.conduit.ConduitInflow) along ``centreline``. The buffer
     column is not chosen here (that lays out every candidate column): it is counted as the
     uniform flow's particles per slice, which the column moving at V0 has to within a few."""
-    from .conduit import buffer_slices
+    from .conduit import buffer_slices, prefill_reach_end
     from .gauge_matching import row_top
 
     num, t = config.numerics, config.time
@@ -102,7 +102,11 @@ def conduit_count(config: RunConfig, centreline: Centreline, scene) -> ParticleC
         velocity = discharge / (max(per_slice, 1.0) * dp * dp)
         n_slices += _ceil(velocity * t.t_end / dp)
     buffer = n_slices * per_slice
-    fluid = sweep_count(centreline, uniform, s_in, min(0.0, s_out), dp) if scene.prefill else 0.0
+    fluid = 0.0
+    if scene.prefill:
+        end = prefill_reach_end(centreline, scene.prefill_extent)
+        etas = water_column(D, dp, h0 + 1e-9 * dp, dp)[:, 0] if uniform <= EXACT_LIMIT else None
+        fluid = sweep_count(centreline, uniform, s_in, end, dp, etas)
     spare = 0.0
     if scene.inflow_mode == "recycle":
         full = column_count(D, dp, D + dp, dp)

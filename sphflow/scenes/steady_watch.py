@@ -10,7 +10,11 @@ steady-window replay of a run file all take them from here:
   watched section; for that long after the gauge match's last change no window counts as
   steady;
 - the earliest stop: no sooner than TRANSITS_BEFORE_STEADY transits of the whole domain, since
-  the probes can look steady while the front is still on its way to the outflow.
+  the probes can look steady while the front is still on its way to the outflow. A conduit
+  that starts filled to its outflow (``prefill_extent = 'conduit'``) has no front; its start is
+  then treated as the gauge match treats a change of the inflow: the run may stop once the
+  inflow's state has been carried past the farthest watched section and two steady windows
+  have followed.
 """
 
 from __future__ import annotations
@@ -38,6 +42,10 @@ class SteadyWatch:
     sections: Sequence[Section]
     velocity: float
     """Mean inflow velocity Q / A(h0) [m/s] that carries a change downstream."""
+    filled_to_outflow: bool = False
+    """The run starts with the whole conduit filled (no front to carry to the outflow)."""
+    steady_window: float = 0.0
+    """Length of one steady window [s] (time.steady_window); counts only with filled_to_outflow."""
 
     @property
     def watched(self) -> np.ndarray:
@@ -69,9 +77,24 @@ class SteadyWatch:
         """TRANSITS_BEFORE_STEADY transits of the whole domain [s]: no run stops as steady sooner."""
         return TRANSITS_BEFORE_STEADY * self.transit_time
 
+    @property
+    def start_cleared(self) -> float:
+        """Time [s] after which the start no longer holds a run back: TRANSITS_BEFORE_STEADY
+        transits, or, filled to the outflow, the carry time and two steady windows."""
+        if self.filled_to_outflow:
+            return self.carry_time + 2.0 * self.steady_window
+        return self.transits_before_steady
+
     def earliest_stop(self, min_time: float) -> float:
         """The earliest simulated time [s] at which a run may stop as steady (time.min_time at least)."""
-        return max(min_time, self.transits_before_steady)
+        return max(min_time, self.start_cleared)
 
 
-__all__ = ["WATCHED_KINDS", "TRANSITS_BEFORE_STEADY", "SteadyWatch"]
+def steady_watch_of(scene, config, centreline: Centreline, sections: Sequence[Section],
+                    velocity: float) -> SteadyWatch:
+    """The SteadyWatch of a conduit scene's configuration: filled to the outflow at the start or not."""
+    filled = getattr(scene, "prefill", False) is True and getattr(scene, "prefill_extent", "upstream") == "conduit"
+    return SteadyWatch(centreline, sections, velocity, filled, config.time.steady_window)
+
+
+__all__ = ["WATCHED_KINDS", "TRANSITS_BEFORE_STEADY", "SteadyWatch", "steady_watch_of"]
