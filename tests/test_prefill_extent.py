@@ -9,8 +9,8 @@ What it must be: the uniform-flow state of the upstream prefill carried along th
 - every particle moves along the local axis at the one lattice speed (to round-off);
 - the default ('upstream') builds exactly the start of before, and its run_id is unchanged
   (the field is omitted from the identity at its default, so kept runs are still reused);
-- a run filled to the outflow may stop one carry time plus two steady windows after the start,
-  the others after 1.5 domain transits.
+- a run filled to the outflow may stop once the inflow's state has reached the farthest probed
+  section and two steady windows have followed, the others after 1.5 domain transits.
 """
 
 from __future__ import annotations
@@ -95,15 +95,17 @@ def test_the_estimate_still_counts_the_built_slots():
         assert particle_count(config).slots == pytest.approx(state.n_total, rel=1e-9), extent
 
 
-def test_a_conduit_start_may_stop_one_carry_time_and_two_windows_after_it():
+def test_a_conduit_start_may_stop_once_flushed_past_the_last_probed_section_and_two_windows():
     config, _, facts = built("conduit")
     watch, t = facts.watch, config.time
     assert watch.filled_to_outflow
-    assert watch.earliest_stop(0.0) == pytest.approx(watch.carry_time + 2.0 * t.steady_window, rel=1e-12)
-    assert watch.earliest_stop(0.0) < TRANSITS_BEFORE_STEADY * watch.transit_time  # the point of it
+    last = max(sec.s for sec in facts.sections)
+    assert last > watch.last_watched_s  # the downstream sections, whose heads give xi
+    flush = (last - facts.centreline.s_inflow) / facts.mean_velocity
+    assert watch.earliest_stop(0.0) == pytest.approx(flush + 2.0 * t.steady_window, rel=1e-12)
     needed, why = run_time_needed(config.scene, config)
-    assert needed == pytest.approx(watch.carry_time + 2.0 * t.steady_window, rel=1e-12)
-    assert "watched section" in why
+    assert needed == pytest.approx(flush + 2.0 * t.steady_window, rel=1e-12)
+    assert "last probed section" in why
     config_up, _, facts_up = built("upstream")
     assert facts_up.watch.earliest_stop(0.0) == pytest.approx(TRANSITS_BEFORE_STEADY * facts_up.watch.transit_time,
                                                                rel=1e-12)

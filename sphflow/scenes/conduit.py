@@ -164,6 +164,11 @@ def run_time_needed(scene, config: RunConfig) -> tuple[float, str]:
     carry = watch.carry_time
     windows = 2.0 * config.time.steady_window
     transit = watch.start_cleared
+    if watch.filled_to_outflow and transit > carry + windows:
+        return transit, (f"the start, filled to the outflow, is carried past the last probed section, at "
+                         f"s = {max(sec.s for sec in watch.sections):.3g} m from the bend start, after "
+                         f"{watch.flush_time:.3g} s at V0 = {velocity:.3g} m/s, then two steady windows of "
+                         f"{config.time.steady_window:g} s")
     if transit > carry + windows:
         return transit, (f"{TRANSITS_BEFORE_STEADY:g} transits of the {watch.domain_length:.3g} m domain at "
                          f"V0 = {velocity:.3g} m/s before a run may stop as steady")

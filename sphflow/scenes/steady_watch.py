@@ -11,10 +11,12 @@ steady-window replay of a run file all take them from here:
   steady;
 - the earliest stop: no sooner than TRANSITS_BEFORE_STEADY transits of the whole domain, since
   the probes can look steady while the front is still on its way to the outflow. A conduit
-  that starts filled to its outflow (``prefill_extent = 'conduit'``) has no front; its start is
-  then treated as the gauge match treats a change of the inflow: the run may stop once the
-  inflow's state has been carried past the farthest watched section and two steady windows
-  have followed.
+  that starts filled to its outflow (``prefill_extent = 'conduit'``) has no front, but its
+  whole length starts in a state the inflow did not make: it may stop once the inflow's state
+  has been carried past the farthest probed section (the downstream sections too, whose
+  energy heads give the bend loss xi; the watched sections alone left the downstream start in
+  the steady window and moved xi by more than its noise at 10 mm) and two steady windows have
+  followed.
 """
 
 from __future__ import annotations
@@ -63,6 +65,11 @@ class SteadyWatch:
         return (self.last_watched_s - self.centreline.s_inflow) / self.velocity
 
     @property
+    def flush_time(self) -> float:
+        """Time [s] for the inflow's state to reach the farthest probed section of any kind."""
+        return (max(sec.s for sec in self.sections) - self.centreline.s_inflow) / self.velocity
+
+    @property
     def domain_length(self) -> float:
         """Centreline length from the inflow to the outflow section [m]."""
         return self.centreline.s_outflow - self.centreline.s_inflow
@@ -80,9 +87,9 @@ class SteadyWatch:
     @property
     def start_cleared(self) -> float:
         """Time [s] after which the start no longer holds a run back: TRANSITS_BEFORE_STEADY
-        transits, or, filled to the outflow, the carry time and two steady windows."""
+        transits, or, filled to the outflow, the flush time and two steady windows."""
         if self.filled_to_outflow:
-            return self.carry_time + 2.0 * self.steady_window
+            return self.flush_time + 2.0 * self.steady_window
         return self.transits_before_steady
 
     def earliest_stop(self, min_time: float) -> float:
