@@ -125,7 +125,7 @@ def _bench(args) -> int:
     bench.main(dp=args.dp, steps=args.steps, json_path=args.json, threads=args.threads,
                pair_loop=args.pair_loop, compare=args.compare, scaling=args.scaling,
                settle=args.settle, alternations=args.alternations, backend=args.backend,
-               compare_backends=args.compare_backends)
+               compare_backends=args.compare_backends, profile=args.profile, checkpoint=args.checkpoint)
     return 0
 
 
@@ -188,6 +188,11 @@ def build_parser() -> argparse.ArgumentParser:
                             "and a GPU); with cuda the figures add the device name")
     bench.add_argument("--compare-backends", action="store_true",
                        help="time the CPU and the CUDA backend on the same scene, alternating timed blocks")
+    bench.add_argument("--profile", action="store_true",
+                       help="add the time of each phase of a step (sort, pair loop, integration, ...) per particle-step")
+    bench.add_argument("--checkpoint", metavar="FILE",
+                       help="time the simulation held by this run checkpoint (e.g. a developed pipe-bend flow) "
+                            "instead of the bench scene")
     bench.set_defaults(func=_bench)
     add_sweep_subcommand(sub)
     try:

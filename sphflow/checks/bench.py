@@ -30,12 +30,20 @@ neighbours per particle, so the time per step should be K times the scene's; the
 the two over K is the code's own growth (memory traffic, caches, sort, thread balance).
 Refining dp instead would change the mix of fluid, surface and wall particles, and widening
 the tank (what this benchmark did before) leaves its two side walls as they are.
+
+``--profile`` adds a breakdown of the step into its phases (sort, pair loop, integration, open
+boundaries, ...; Simulation.phase_seconds), in ns per particle-step, to every timed block: the
+CPUs of the development VM expose no hardware counters to ``perf stat``, so this is where the
+time of a step is found. ``--checkpoint FILE`` times the simulation a run's checkpoint holds
+(sphflow.io.checkpoint; e.g. a developed pipe-bend flow) instead of the bench scene, from the
+state it was saved in; with --compare, --scaling or --compare-backends it is refused.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import pickle
 import platform
 import time
 from pathlib import Path
@@ -137,16 +145,62 @@ def settled_simulation(dp: float, settle: float, pair_loop: str = "symmetric",
     return sim, scene_info
 
 
-def time_steps(settled: tuple[Simulation, dict], steps: int) -> dict:
-    """Time ``steps`` steps of a settled simulation and return the figures."""
+class _Missing:
+    """Stands in for a class a checkpoint names that this version of the package lacks."""
+
+    def __init__(self, *args, **kwargs):
+        pass
+
+    def __setstate__(self, state):
+        self.__dict__["_state"] = state
+
+
+class _LenientUnpickler(pickle.Unpickler):
+    """An unpickler that replaces classes it cannot import by :class:`_Missing` stand-ins, so
+    that the simulation of a checkpoint written by an older version (whose run state lived in
+    modules since renamed) still loads; the bench needs only the simulation."""
+
+    def find_class(self, module, name):
+        try:
+            return super().find_class(module, name)
+        except (ImportError, AttributeError):
+            return type(name, (_Missing,), {})
+
+
+def checkpoint_simulation(path) -> tuple[Simulation, dict]:
+    """The simulation held by the checkpoint at ``path`` and what the figures say about it.
+
+    The header's version and source digest are not checked (the bench times today's kernels on
+    the saved particles). A pickle runs code when loaded: give only checkpoints you wrote.
+    """
+    with open(path, "rb") as src:
+        header = pickle.load(src)
+        payload = _LenientUnpickler(src).load()
+    sim = payload.sim if hasattr(payload, "sim") else payload.__dict__.get("_state", {}).get("sim")
+    if not isinstance(sim, Simulation):
+        raise ValueError(f"--checkpoint {path} holds no simulation")
+    s = sim.state
+    fluid = int(np.count_nonzero(s.kind[: s.n_active] == 0))
+    info = {"scene": f"checkpoint {Path(path).name} (run {header.get('run_id', '?')})", "dp_m": sim.numerics.dp,
+            "copies": 1, "fluid_particles": fluid, "settled_s": sim.time}
+    return sim, info
+
+
+def time_steps(settled: tuple[Simulation, dict], steps: int, profile: bool = False) -> dict:
+    """Time ``steps`` steps of a settled simulation and return the figures; with ``profile``,
+    also the wall time of each phase of a step in ns per particle-step."""
     sim, scene_info = settled
     pairs_before, steps_before, timed_from = sim.pair_interactions, sim.steps, sim.time
     particle_steps = 0
+    if profile:
+        sim.phase_seconds = {}
     t0 = time.perf_counter()
     for _ in range(steps):
         particle_steps += sim.n_active  # (no copy off the device)
         sim.step()
     wall = time.perf_counter() - t0
+    phases = sim.phase_seconds
+    sim.phase_seconds = None
     pairs = sim.pair_interactions - pairs_before
     n = sim.n_total
     return {
@@ -165,6 +219,8 @@ def time_steps(settled: tuple[Simulation, dict], steps: int) -> dict:
         "pair_interactions_per_s": pairs / wall,
         "pairs_per_particle_per_evaluation": pairs / (2.0 * particle_steps),
         "bytes_per_particle": sim.nbytes() / n,
+        **({"phase_ns_per_particle_step": {k: 1e9 * v / particle_steps for k, v in phases.items()}}
+           if phases is not None else {}),
         "numba_threads": numba.get_num_threads(),
         "cpu_count": os.cpu_count(),
         "machine": platform.machine(),
@@ -174,12 +230,12 @@ def time_steps(settled: tuple[Simulation, dict], steps: int) -> dict:
     }
 
 
-def alternate(sims: list, steps: int, alternations: int = ALTERNATIONS) -> list[list[dict]]:
+def alternate(sims: list, steps: int, alternations: int = ALTERNATIONS, profile: bool = False) -> list[list[dict]]:
     """Timed blocks of each settled simulation in turn; figures[k][a] is sim k's block a."""
     figures = [[] for _ in sims]
     for _ in range(alternations):
         for k, settled in enumerate(sims):
-            figures[k].append(time_steps(settled, steps))
+            figures[k].append(time_steps(settled, steps, profile))
     return figures
 
 
@@ -201,6 +257,12 @@ def format_figures(fig: dict) -> str:
     ]
     if fig.get("backend", "cpu") != "cpu":
         lines.append(f"device                     {fig['device']}")
+    phases = fig.get("phase_ns_per_particle_step")
+    if phases:
+        total = 1e9 / fig["particle_steps_per_s"]
+        lines.append(f"phases, ns per particle-step (step {total:.1f}):")
+        for name, ns in sorted(phases.items(), key=lambda item: -item[1]):
+            lines.append(f"  {name:<32} {ns:7.1f}  {100 * ns / total:4.1f}%")
     return "\n".join(lines)
 
 
@@ -254,13 +316,28 @@ def format_scaling(fig: dict) -> str:
 def main(dp: float, steps: int, json_path: str | None, threads: int | None,
          pair_loop: str = "symmetric", compare: bool = False, scaling: int = 0,
          settle: float = DEFAULT_SETTLE_S, alternations: int = ALTERNATIONS, backend: str = "cpu",
-         compare_backends: bool = False) -> dict | list[dict]:
+         compare_backends: bool = False, profile: bool = False, checkpoint: str | None = None) -> dict | list[dict]:
     """Print the figures; with ``compare``, of both pair loops; with ``scaling`` K, of the scene
     and K copies of it one after another; with ``compare_backends``, of the CPU and the CUDA
-    backend. Comparisons alternate timed blocks of settled scenes."""
+    backend. Comparisons alternate timed blocks of settled scenes. ``profile`` adds each
+    phase's share of a step; ``checkpoint`` times the simulation of that checkpoint file."""
     check_arguments(dp, steps, settle, scaling, compare, alternations, json_path, threads, backend, compare_backends)
+    if checkpoint is not None:
+        if compare or scaling or compare_backends or backend != "cpu":
+            raise ValueError("--checkpoint times one CPU simulation: leave out --compare, --scaling, "
+                             "--compare-backends and --backend")
+        if not Path(checkpoint).is_file():
+            raise ValueError(f"--checkpoint {checkpoint}: no such file")
     if threads:
         numba.set_num_threads(threads)
+    if checkpoint is not None:
+        sim, info = checkpoint_simulation(checkpoint)
+        for _ in range(WARMUP_STEPS):  # compilation, off the clock
+            sim.step()
+        fig = time_steps((sim, info), steps, profile)
+        print(format_figures(fig))
+        _write_json(json_path, fig)
+        return fig
     if compare:
         sims = [settled_simulation(dp, settle, loop, backend=backend) for loop in Simulation.PAIR_LOOPS]
     elif compare_backends:
@@ -268,11 +345,11 @@ def main(dp: float, steps: int, json_path: str | None, threads: int | None,
     elif scaling:
         sims = [settled_simulation(dp, settle, pair_loop, copies, backend) for copies in (1, scaling)]
     else:
-        fig = time_steps(settled_simulation(dp, settle, pair_loop, backend=backend), steps)
+        fig = time_steps(settled_simulation(dp, settle, pair_loop, backend=backend), steps, profile)
         print(format_figures(fig))
         _write_json(json_path, fig)
         return fig
-    blocks = alternate(sims, steps, alternations)
+    blocks = alternate(sims, steps, alternations, profile)
     chronological = [fig for turn in zip(*blocks) for fig in turn]
     for fig in chronological:
         print(format_figures(fig))

@@ -10,6 +10,13 @@ sigma = 1/(pi h^3) in 3D (seed Eq. 4) and 10/(7 pi h^2) in 2D.
 
 The pair loops need grad_i W_ij = (dW/dr) (r_i - r_j) / r, so :func:`grad_factor` returns
 (dW/dr) / r, which multiplies the separation vector directly and avoids a division per pair.
+
+Both are written as selects, not branches: both pieces are evaluated and one is kept. In a
+developed flow about one neighbour in eight lies within h, at random, so a branch on q < 1 is
+mispredicted about that often; on the lattice a flow starts from no neighbour is (q = 1, 1.41,
+1.73), which flatters a branching kernel (docs/performance.md). The value kept is the same
+expression as in the branching form, bit for bit; the discarded piece may be inf or nan
+(outer at r = 0), which a select never propagates.
 """
 
 from __future__ import annotations
@@ -32,12 +39,10 @@ def kernel_sigma(h: float, dims: int) -> float:
 def kernel_value(r, inv_h, sigma):
     """W(r, h) of seed Eq. 4."""
     q = r * inv_h
-    if q < 1.0:
-        return sigma * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
-    if q < 2.0:
-        t = 2.0 - q
-        return 0.25 * sigma * t * t * t
-    return 0.0
+    t = 2.0 - q
+    inner = sigma * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
+    outer = 0.25 * sigma * t * t * t
+    return inner if q < 1.0 else (outer if q < 2.0 else 0.0)
 
 
 @njit(cache=True, inline="always")
@@ -48,10 +53,8 @@ def grad_factor(r, inv_h, sigma):
     dW/dr = dW/dq / h.
     """
     q = r * inv_h
-    if q < 1.0:
-        # dW/dq / (h r) with r = q h: the q cancels, which saves a division
-        return sigma * inv_h * inv_h * (-3.0 + 2.25 * q)
-    if q < 2.0:
-        t = 2.0 - q
-        return -0.75 * sigma * t * t * inv_h / r
-    return 0.0
+    t = 2.0 - q
+    # dW/dq / (h r) with r = q h: the q cancels, which saves a division
+    inner = sigma * inv_h * inv_h * (-3.0 + 2.25 * q)
+    outer = -0.75 * sigma * t * t * inv_h / r
+    return inner if q < 1.0 else (outer if q < 2.0 else 0.0)

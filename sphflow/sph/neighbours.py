@@ -163,7 +163,11 @@ def occupied_length(kind):
     return 0
 
 
-def sort_by_cell(state, grid: CellGrid) -> None:
+def _no_lap(phase: str) -> None:
+    pass
+
+
+def sort_by_cell(state, grid: CellGrid, lap=None) -> None:
     """Reorder every carried array of ``state`` by cell and refresh ``grid.cell_start``.
 
     Only the slots up to the last particle that is not GONE take part: the rest are parked
@@ -175,13 +179,18 @@ def sort_by_cell(state, grid: CellGrid) -> None:
     and a copy back. The spare must carry the parked tail too, so it is copied; while the pool
     outnumbers the slots in use (early in a pipe-bend run) that copy is the larger part.
     Code must not keep a reference to a carried array across a sort.
+
+    ``lap(phase)``, when given, is called after each part (Simulation's phase profile).
     """
+    lap = lap or _no_lap
     n = occupied_length(state.kind)
     assign_cells(
         n, *grid.in_grid_order((state.x, state.y, state.z)), state.kind,
         *grid.lo_grid, 1.0 / grid.cell_size, grid.n0, grid.n1, grid.n2, state.cell,
     )
+    lap("sort: cell keys")
     counting_sort(n, state.cell, 2 * grid.ncells, grid.cell_start, state.order)
+    lap("sort: counting sort")
     spare = {np.dtype(np.float64): state.scratch, np.dtype(np.int8): state.scratch_i8,
              np.dtype(np.int32): state.scratch_i32}
     for name in state.CARRIED + ("cell",):
@@ -189,6 +198,7 @@ def sort_by_cell(state, grid: CellGrid) -> None:
         gather_into(a, state.order, n, spare[a.dtype])
         setattr(state, name, spare[a.dtype])
         spare[a.dtype] = a
+    lap("sort: reorder arrays")
     state.scratch = spare[np.dtype(np.float64)]
     state.scratch_i8 = spare[np.dtype(np.int8)]
     state.scratch_i32 = spare[np.dtype(np.int32)]

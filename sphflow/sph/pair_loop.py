@@ -17,18 +17,21 @@ in the same way (see equations):
 
 so sum_i m_i (v_hat_i - v_i) = 0 pair by pair: XSPH moves no centre of mass.
 
-Which pairs: with the cell index c = c0 + n0 (c1 + n1 c2) (see neighbours), particle i in
-cell (c0, c1, c2) takes the sources in its *forward half-shell*: the cells at +-reach whose
-(c2, c1, c0) is lexicographically after its own, and, in its own cell, the moving particles
-stored after it. Moving particles take moving and wall sources; walls take moving sources
-only (wall-wall pairs do nothing: walls neither move nor see each other). Moving-wall pairs in
-the same cell are taken from the moving side. Every pair within 2h is then taken exactly once.
+Which pairs: only moving particles (fluid and buffer) are destinations. With the cell index
+c = c0 + n0 (c1 + n1 c2) (see neighbours), a moving particle i in cell (c0, c1, c2) takes the
+moving sources in its *forward half-shell*: the cells at +-reach whose (c2, c1, c0) is
+lexicographically after its own, and, in its own cell, the moving particles stored after it;
+and the wall sources in its whole block of cells at +-reach. Wall-wall pairs do nothing
+(walls neither move nor see each other). Every pair within 2h is then taken exactly once, and
+walls cost nothing as destinations: they are half the particles of the bench scene, and their
+loop took 13-19% of the pair loop's time, most of it finding empty rows (docs/performance.md).
 
-Races: a destination in layer c2 writes to sources in layers c2..c2+reach only. The layers are
-grouped into slabs at least ``reach`` thick; even slabs run in parallel first, then odd slabs,
-so no two threads ever write the same particle (two slabs of one colour are separated by a
-whole slab of the other). Slabs are cut so that each holds about the same work, which keeps
-the threads balanced.
+Races: a destination in layer c2 writes to moving sources in layers c2..c2+reach and to walls
+in layers c2-reach..c2+reach. The layers are grouped into slabs at least 2 reach thick; even
+slabs run in parallel first, then odd slabs, so no two threads ever write the same particle
+(two slabs of one colour are separated by a whole slab of the other, 2 reach layers or more,
+and each writes at most reach layers beyond its own). Slabs are cut so that each holds about
+the same work, which keeps the threads balanced.
 
 Kinds: buffer particles act on others but take no rates (their motion is prescribed), walls
 take only the continuity rate; both are enforced by :func:`finish_rates`.
@@ -46,8 +49,8 @@ from .equations import (ETA2_COEF, larger, monaghan_viscosity, tensile_coefficie
 from .kernels import grad_factor, kernel_value
 from .state import BUFFER, FLUID, WALL
 
-#: Work of a wall destination relative to a moving one when cutting slabs: walls only take
-#: moving sources and usually have few of them. An estimate: on the bench scene no value
+#: Work a wall particle adds to its layer, relative to a moving destination, when cutting slabs
+#: (the moving particles near it scan its rows). An estimate: on the bench scene no value
 #: between 0.1 and 1.0 was measurably better, within that machine's run-to-run noise.
 WALL_WEIGHT = 0.25
 
@@ -55,22 +58,24 @@ WALL_WEIGHT = 0.25
 def plan_slabs(cell_start: np.ndarray, layer_cells: int, n_layers: int, reach: int, n_threads: int) -> np.ndarray:
     """Slab boundaries (layer indices, first 0, last n_layers) of about equal work.
 
-    Each slab is at least ``reach`` layers thick; aims at 4 slabs per thread per colour so that
-    the static split of each colour over the threads stays balanced.
+    Each slab is at least 2 ``reach`` layers thick (the race argument in the module docstring);
+    aims at 4 slabs per thread per colour so that the static split of each colour over the
+    threads stays balanced.
     """
+    thickness = 2 * max(reach, 1)
     bounds = np.arange(n_layers + 1) * layer_cells
     ncells = layer_cells * n_layers
     moving = np.diff(cell_start[bounds]).astype(np.float64)
     walls = np.diff(cell_start[ncells + bounds]).astype(np.float64)
     work = np.cumsum(moving + WALL_WEIGHT * walls)
     total = work[-1] if n_layers else 0.0
-    n_slabs = max(1, min(n_layers // max(reach, 1), 8 * n_threads))
+    n_slabs = max(1, min(n_layers // thickness, 8 * n_threads))
     edges = [0]
     for layer in range(n_layers):
-        thick_enough = layer + 1 - edges[-1] >= reach
+        thick_enough = layer + 1 - edges[-1] >= thickness
         if thick_enough and work[layer] >= total * len(edges) / n_slabs and layer + 1 < n_layers:
             edges.append(layer + 1)
-    if n_layers - edges[-1] < reach and len(edges) > 1:
+    if n_layers - edges[-1] < thickness and len(edges) > 1:
         edges.pop()  # the last slab would be too thin: merge it into the one before
     edges.append(n_layers)
     return np.asarray(edges, dtype=np.int64)
@@ -90,6 +95,13 @@ def symmetric_rates(
     = off, compiled out); XSPH takes fluid-fluid pairs only. Returns the number of ordered i-j
     contributions within the support (a fluid-fluid pair counts 2, fluid-wall 2, fluid-buffer
     and wall-buffer 1), the count a gather loop over the same pairs makes.
+
+    Two details keep a destination's set-up and its pairs short (a moving particle has only
+    about 15 pairs here): its cell's (c0, c1, c2) come from multiplications by the reciprocals
+    of n0 and n1 instead of integer divisions (exact: (c + 1/2) / n0 is at least 1/(2 n0) from
+    an integer, far more than a double's rounding), and the source index is unsigned, so that
+    numba adds no wrap-around for negative indices to each of the dozen array reads and writes
+    of a pair.
     """
     inv_h = 1.0 / h
     support2 = 4.0 * h * h
@@ -97,108 +109,105 @@ def symmetric_rates(
     tiny2 = 1e-12 * h * h
     layer = n0 * n1
     ncells = layer * n2
+    inv_n0 = 1.0 / n0
+    inv_n1 = 1.0 / n1
     n_slabs = slab_edges.shape[0] - 1
     n_pairs = 0
     for k in prange((n_slabs - colour + 1) // 2):
         slab = 2 * k + colour
         first_layer, last_layer = slab_edges[slab], slab_edges[slab + 1]
         count = 0
-        for block in range(2):  # 0: moving destinations, 1: wall destinations
-            base = block * ncells
-            for i in range(cell_start[base + first_layer * layer], cell_start[base + last_layer * layer]):
-                c = cell[i] - base
-                t = c // n0
-                c0, c1, c2 = c - t * n0, t % n1, t // n1
-                x_first, x_last = max(c0 - reach, 0), min(c0 + reach, n0 - 1)
-                x_i, y_i, z_i = x[i], y[i], z[i]
-                vx_i, vy_i, vz_i = vx[i], vy[i], vz[i]
-                rho_i, p_i, c_i, m_i = rho[i], p_over_rho2[i], sound[i], mass[i]
-                r_i = tensile_coefficient(p_i)
-                buffer_i = kind[i] == BUFFER
-                fluid_i = kind[i] == FLUID
-                ax_i = 0.0
-                ay_i = 0.0
-                az_i = 0.0
-                drho_i = 0.0
-                visc_i = 0.0
-                xsph_x_i = 0.0
-                xsph_y_i = 0.0
-                xsph_z_i = 0.0
-                # sources: moving particles for every destination, walls for moving ones
-                # that have a wall near (see neighbours.cells_near_walls)
-                n_sources = 2 if block == 0 and near_walls[c] else 1
-                for source in range(n_sources):
-                    offset = source * ncells
-                    for zc in range(c2, min(c2 + reach, n2 - 1) + 1):
-                        for yc in range(max(c1 - reach, 0), min(c1 + reach, n1 - 1) + 1):
-                            if zc == c2 and yc < c1:
+        for i in range(cell_start[first_layer * layer], cell_start[last_layer * layer]):
+            c = cell[i]
+            t = int((c + 0.5) * inv_n0)
+            c2 = int((t + 0.5) * inv_n1)
+            c0, c1 = c - t * n0, t - c2 * n1
+            x_first, x_last = max(c0 - reach, 0), min(c0 + reach, n0 - 1)
+            x_i, y_i, z_i = x[i], y[i], z[i]
+            vx_i, vy_i, vz_i = vx[i], vy[i], vz[i]
+            rho_i, p_i, c_i, m_i = rho[i], p_over_rho2[i], sound[i], mass[i]
+            r_i = tensile_coefficient(p_i)
+            buffer_i = kind[i] == BUFFER
+            fluid_i = kind[i] == FLUID
+            ax_i = 0.0
+            ay_i = 0.0
+            az_i = 0.0
+            drho_i = 0.0
+            visc_i = 0.0
+            xsph_x_i = 0.0
+            xsph_y_i = 0.0
+            xsph_z_i = 0.0
+            # sources: the moving particles of the forward half-shell, and the walls of the whole
+            # block when there are any near (see neighbours.cells_near_walls)
+            n_sources = 2 if near_walls[c] else 1
+            for source in range(n_sources):
+                offset = source * ncells
+                z_first = c2 if source == 0 else max(c2 - reach, 0)
+                for zc in range(z_first, min(c2 + reach, n2 - 1) + 1):
+                    for yc in range(max(c1 - reach, 0), min(c1 + reach, n1 - 1) + 1):
+                        if source == 0 and zc == c2 and yc < c1:
+                            continue
+                        row = offset + (zc * n1 + yc) * n0
+                        j_first = cell_start[row + x_first]
+                        if source == 0 and zc == c2 and yc == c1:  # own row: only what follows i
+                            j_first = i + 1
+                        for j in range(np.uint64(j_first), np.uint64(cell_start[row + x_last + 1])):
+                            dx = x_i - x[j]
+                            dy = y_i - y[j]
+                            dz = z_i - z[j]
+                            r2 = dx * dx + dy * dy + dz * dz
+                            if r2 >= support2 or r2 < tiny2:
                                 continue
-                            row = offset + (zc * n1 + yc) * n0
-                            j_first = cell_start[row + x_first]
-                            if zc == c2 and yc == c1:  # own row: only what follows i
-                                if source == 0 and block == 0:
-                                    j_first = i + 1
-                                elif source == 1:  # walls of the own cell belong to the moving side
-                                    j_first = cell_start[row + c0]
-                                else:
-                                    j_first = cell_start[row + c0 + 1]
-                            for j in range(j_first, cell_start[row + x_last + 1]):
-                                dx = x_i - x[j]
-                                dy = y_i - y[j]
-                                dz = z_i - z[j]
-                                r2 = dx * dx + dy * dy + dz * dz
-                                if r2 >= support2 or r2 < tiny2:
-                                    continue
-                                buffer_j = kind[j] == BUFFER
-                                if buffer_i and buffer_j:
-                                    continue
-                                count += 2 - int(buffer_i) - int(buffer_j)
-                                r = math.sqrt(r2)
-                                f = grad_factor(r, inv_h, sigma)
-                                dvx = vx_i - vx[j]
-                                dvy = vy_i - vy[j]
-                                dvz = vz_i - vz[j]
-                                v_dot_r = dvx * dx + dvy * dy + dvz * dz
-                                mu = h * v_dot_r / (r2 + eta2)
-                                pressure_viscous = p_i + p_over_rho2[j] + monaghan_viscosity(
-                                    alpha, c_i, sound[j], rho_i, rho[j], mu)
-                                m_j = mass[j]
-                                if inv_w_dp is not None:  # tensile correction
-                                    pressure_viscous += tensile_term(
-                                        kernel_value(r, inv_h, sigma), inv_w_dp, r_i,
-                                        tensile_coefficient(p_over_rho2[j]))
-                                if xsph_dvx is not None and fluid_i and kind[j] == FLUID:
-                                    w = kernel_value(r, inv_h, sigma)
-                                    s_xsph_i = xsph_factor(xsph_eps, m_j, w, rho_i, rho[j])
-                                    xsph_x_i -= s_xsph_i * dvx
-                                    xsph_y_i -= s_xsph_i * dvy
-                                    xsph_z_i -= s_xsph_i * dvz
-                                    s_xsph_j = xsph_factor(xsph_eps, m_i, w, rho_i, rho[j])
-                                    xsph_dvx[j] += s_xsph_j * dvx
-                                    xsph_dvy[j] += s_xsph_j * dvy
-                                    xsph_dvz[j] += s_xsph_j * dvz
-                                s_j = m_i * pressure_viscous * f
-                                ax[j] += s_j * dx
-                                ay[j] += s_j * dy
-                                az[j] += s_j * dz
-                                drho[j] += m_i * v_dot_r * f
-                                drho_i += m_j * v_dot_r * f
-                                s_i = m_j * pressure_viscous * f
-                                ax_i -= s_i * dx
-                                ay_i -= s_i * dy
-                                az_i -= s_i * dz
-                                abs_mu = abs(mu)
-                                visc_i = larger(visc_i, abs_mu)
-                                visc_rate[j] = larger(visc_rate[j], abs_mu)
-                ax[i] += ax_i
-                ay[i] += ay_i
-                az[i] += az_i
-                drho[i] += drho_i
-                visc_rate[i] = max(visc_rate[i], visc_i)
-                if xsph_dvx is not None and fluid_i:
-                    xsph_dvx[i] += xsph_x_i
-                    xsph_dvy[i] += xsph_y_i
-                    xsph_dvz[i] += xsph_z_i
+                            buffer_j = kind[j] == BUFFER
+                            if buffer_i and buffer_j:
+                                continue
+                            count += 2 - int(buffer_i) - int(buffer_j)
+                            r = math.sqrt(r2)
+                            f = grad_factor(r, inv_h, sigma)
+                            dvx = vx_i - vx[j]
+                            dvy = vy_i - vy[j]
+                            dvz = vz_i - vz[j]
+                            v_dot_r = dvx * dx + dvy * dy + dvz * dz
+                            mu = h * v_dot_r / (r2 + eta2)
+                            pressure_viscous = p_i + p_over_rho2[j] + monaghan_viscosity(
+                                alpha, c_i, sound[j], rho_i, rho[j], mu)
+                            m_j = mass[j]
+                            if inv_w_dp is not None:  # tensile correction
+                                pressure_viscous += tensile_term(
+                                    kernel_value(r, inv_h, sigma), inv_w_dp, r_i,
+                                    tensile_coefficient(p_over_rho2[j]))
+                            if xsph_dvx is not None and fluid_i and kind[j] == FLUID:
+                                w = kernel_value(r, inv_h, sigma)
+                                s_xsph_i = xsph_factor(xsph_eps, m_j, w, rho_i, rho[j])
+                                xsph_x_i -= s_xsph_i * dvx
+                                xsph_y_i -= s_xsph_i * dvy
+                                xsph_z_i -= s_xsph_i * dvz
+                                s_xsph_j = xsph_factor(xsph_eps, m_i, w, rho_i, rho[j])
+                                xsph_dvx[j] += s_xsph_j * dvx
+                                xsph_dvy[j] += s_xsph_j * dvy
+                                xsph_dvz[j] += s_xsph_j * dvz
+                            s_j = m_i * pressure_viscous * f
+                            ax[j] += s_j * dx
+                            ay[j] += s_j * dy
+                            az[j] += s_j * dz
+                            drho[j] += m_i * v_dot_r * f
+                            drho_i += m_j * v_dot_r * f
+                            s_i = m_j * pressure_viscous * f
+                            ax_i -= s_i * dx
+                            ay_i -= s_i * dy
+                            az_i -= s_i * dz
+                            abs_mu = abs(mu)
+                            visc_i = larger(visc_i, abs_mu)
+                            visc_rate[j] = larger(visc_rate[j], abs_mu)
+            ax[i] += ax_i
+            ay[i] += ay_i
+            az[i] += az_i
+            drho[i] += drho_i
+            visc_rate[i] = max(visc_rate[i], visc_i)
+            if xsph_dvx is not None and fluid_i:
+                xsph_dvx[i] += xsph_x_i
+                xsph_dvy[i] += xsph_y_i
+                xsph_dvz[i] += xsph_z_i
         n_pairs += count
     return n_pairs
 

@@ -49,6 +49,12 @@ class Simulation:
 
     PAIR_LOOPS = ("symmetric", "gather")
 
+    #: Wall seconds spent in each phase of a step, summed over the steps, while this is a dict
+    #: (``sphflow bench --profile`` sets one); None, the default, times nothing. A class
+    #: attribute, so that simulations unpickled from older checkpoints have it too.
+    phase_seconds: dict | None = None
+    _phase_clock = 0.0
+
     def __init__(self, state: ParticleState, lo, hi, dims: int, fluid: FluidConfig, numerics: NumericsConfig,
                  pair_loop: str = "symmetric"):
         if dims not in (2, 3):
@@ -95,12 +101,14 @@ class Simulation:
         whatever the particles do), so both force evaluations of a step share it.
         """
         g = self.grid
-        sort_by_cell(self.state, g)
+        sort_by_cell(self.state, g, self._lap if self.phase_seconds is not None else None)
         self.slabs = plan_slabs(g.cell_start, g.n0 * g.n1, g.n2, g.reach, numba.get_num_threads())
+        self._lap("sort: slab plan")
 
     def _rates(self) -> None:
         s, g, f, n = self.state, self.grid, self.fluid, self.numerics
         pressure_terms(s.n_active, s.rho, f.rho0, f.tait_b, f.gamma, f.sound_speed, s.p_over_rho2, s.sound)
+        self._lap("equation of state")
         xyz = g.in_grid_order((s.x, s.y, s.z))
         v = g.in_grid_order((s.vx, s.vy, s.vz))
         a = g.in_grid_order((s.ax, s.ay, s.az))
@@ -116,17 +124,33 @@ class Simulation:
                 n_moving, s.n_active, *xyz, *v, s.mass,
                 s.cell, g.cell_start, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma, s.drho,
             )
+            self._lap("pair loop")
             return
         clear_rates(s.n_active, *a, s.drho, s.visc_rate)
         if self.xsph:
             clear_xsph(s.n_active, s.xsph_dvx, s.xsph_dvy, s.xsph_dvz)
+        self._lap("rates: clear and finish")
         for colour in (0, 1):
             self.pair_interactions += symmetric_rates(
                 self.slabs, colour, *xyz, *v, s.rho, s.mass, s.kind, s.p_over_rho2, s.sound,
                 s.cell, g.cell_start, g.near_walls, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma, n.alpha,
                 *a, s.drho, s.visc_rate, *options,
             )
+        self._lap("pair loop")
         finish_rates(s.n_active, s.kind, *a, s.drho, s.visc_rate, *self.gravity_grid)
+        self._lap("rates: clear and finish")
+
+    def _lap(self, phase: str) -> None:
+        """Add the wall time since the previous lap to ``phase_seconds[phase]`` (when profiling).
+
+        numba's parallel loops return only when every thread is done, so the time between two
+        laps is that of the kernels called between them."""
+        laps = self.phase_seconds
+        if laps is None:
+            return
+        now = _time.perf_counter()
+        laps[phase] = laps.get(phase, 0.0) + (now - self._phase_clock)
+        self._phase_clock = now
 
     def _xsph_arrays(self, grid_order: bool = False):
         """The XSPH corrections (world axes, or the grid's), or three None when XSPH is off.
@@ -144,15 +168,17 @@ class Simulation:
 
     def step(self) -> float:
         """Advance one time step; returns dt [s]."""
-        t0 = _time.perf_counter()
+        t0 = self._phase_clock = _time.perf_counter()
         s = self.state
         self._remove_lost_fluid()  # before anything reads a state changed from outside
+        self._lap("remove lost fluid")
         self._sort()
         n = s.n_active
         if n == 0 or (s.count(FLUID) == 0 and not self.post_step):
             raise NumericalFailure("no fluid particles left in the domain")
         self.particle_steps += n
         save_state(n, *self._args_state())
+        self._lap("integration")
         self._rates()
         dt = time_step(n, s.kind, s.ax, s.ay, s.az, s.sound, s.visc_rate, self.h, self.numerics.courant)
         if not (dt > 0.0 and math.isfinite(dt)):
@@ -163,17 +189,22 @@ class Simulation:
         half = 0.5 * dt
         xsph = self._xsph_arrays()
         predictor(n, s.kind, half, *self._args_state(), s.ax, s.ay, s.az, s.drho, self.rho_floor, *xsph)
+        self._lap("integration")
         self._rates()
         corrector_and_final(n, s.kind, half, *self._args_state(), s.ax, s.ay, s.az, s.drho, self.rho_floor, *xsph)
+        self._lap("integration")
         self._remove_lost_fluid()  # before the Shepard filter or the next step can spread a bad value
+        self._lap("remove lost fluid")
         self.steps += 1
         every = self.numerics.shepard_every
         if every and self.steps % every == 0:
             self.apply_shepard_filter()
+            self._lap("Shepard filter")
         self.time += dt
         self.last_dt = dt
         for hook in self.post_step:
             hook(self, dt)
+        self._lap("open boundaries and hooks")
         self.wall_seconds += _time.perf_counter() - t0
         return dt
 
