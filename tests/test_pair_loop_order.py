@@ -171,3 +171,26 @@ def test_bench_reads_the_simulation_of_a_checkpoint_whose_classes_are_gone(tmp_p
     loaded, info = checkpoint_simulation(path)
     assert loaded.steps == sim.steps and np.array_equal(loaded.state.x, sim.state.x)
     assert info["settled_s"] == sim.time and "abc" in info["scene"]
+
+
+def test_alpha_zero_compiled_out_changes_no_bit():
+    # Simulation passes alpha = 0 as None, which compiles the viscous term out of the pair loop.
+    from sphflow.sph.pair_loop import clear_rates, symmetric_rates
+
+    config = RunConfig(
+        scene=PipeBend(upstream_length=0.3, downstream_length=0.2, gauge_distance=0.1),
+        numerics=NumericsConfig(dp=0.015), time=TimeConfig(t_end=0.1, stop_when_steady=False),
+    )
+    sim = stepped(config, 10)
+    s, g = sim.state, sim.grid
+    a = g.in_grid_order((s.ax, s.ay, s.az))
+    results = []
+    for alpha in (0.0, None):
+        clear_rates(s.n_active, *a, s.drho, s.visc_rate)
+        pairs = sum(symmetric_rates(
+            sim.slabs, colour, *g.in_grid_order((s.x, s.y, s.z)), *g.in_grid_order((s.vx, s.vy, s.vz)), s.rho, s.mass,
+            s.kind, s.p_over_rho2, s.sound, s.cell, g.cell_start, g.near_walls, g.n0, g.n1, g.n2, g.reach, sim.h,
+            sim.sigma, alpha, *a, s.drho, s.visc_rate, None, 0.0, None, None, None) for colour in (0, 1))
+        results.append((pairs, np.concatenate([x[: s.n_active].copy() for x in (*a, s.drho, s.visc_rate)])))
+    assert results[0][0] == results[1][0] > 0
+    assert np.array_equal(results[0][1], results[1][1])

@@ -49,25 +49,26 @@ from .equations import (ETA2_COEF, larger, monaghan_viscosity, tensile_coefficie
 from .kernels import grad_factor, kernel_value
 from .state import BUFFER, FLUID, WALL
 
-#: Work a wall particle adds to its layer, relative to a moving destination, when cutting slabs
-#: (the moving particles near it scan its rows). An estimate: on the bench scene no value
-#: between 0.1 and 1.0 was measurably better, within that machine's run-to-run noise.
-WALL_WEIGHT = 0.25
+#: Slabs of one colour handed to a thread at a time (numba's parallel chunk size): each thread
+#: takes the next slab when it is done with its own, instead of a fixed half of them. The
+#: work of a slab is only estimated (moving particles; one near walls or in spray costs more
+#: or less), and with the static split one thread could get the empty end of a tank: on the
+#: bench scene at 0.1 s (water in a third of the layers) the static split would keep two
+#: threads 58% busy, this 92% (per-slab costs timed one by one, docs/performance.md).
+SLABS_PER_CHUNK = 1
 
 
 def plan_slabs(cell_start: np.ndarray, layer_cells: int, n_layers: int, reach: int, n_threads: int) -> np.ndarray:
     """Slab boundaries (layer indices, first 0, last n_layers) of about equal work.
 
     Each slab is at least 2 ``reach`` layers thick (the race argument in the module docstring);
-    aims at 4 slabs per thread per colour so that the static split of each colour over the
-    threads stays balanced.
+    aims at 4 slabs per thread per colour, which the threads take one at a time
+    (SLABS_PER_CHUNK). The work of a layer is its moving particles: walls are no destinations,
+    and a wall far from water costs nothing.
     """
     thickness = 2 * max(reach, 1)
     bounds = np.arange(n_layers + 1) * layer_cells
-    ncells = layer_cells * n_layers
-    moving = np.diff(cell_start[bounds]).astype(np.float64)
-    walls = np.diff(cell_start[ncells + bounds]).astype(np.float64)
-    work = np.cumsum(moving + WALL_WEIGHT * walls)
+    work = np.cumsum(np.diff(cell_start[bounds]).astype(np.float64))
     total = work[-1] if n_layers else 0.0
     n_slabs = max(1, min(n_layers // thickness, 8 * n_threads))
     edges = [0]
@@ -92,7 +93,9 @@ def symmetric_rates(
     The accumulators must be zeroed before colour 0 (:func:`clear_rates`, and xsph_dv* with
     :func:`clear_xsph` when given). Coordinates are in the grid's axis order. The options
     ``inv_w_dp``, ``xsph_eps`` and xsph_dv* are those of :func:`.equations.fluid_rates` (None
-    = off, compiled out); XSPH takes fluid-fluid pairs only. Returns the number of ordered i-j
+    = off, compiled out); XSPH takes fluid-fluid pairs only. ``alpha`` None is alpha = 0
+    compiled out: the viscous term's division is then saved on every pair (the calibration runs
+    have alpha = 0), and the sums are the same bit for bit. Returns the number of ordered i-j
     contributions within the support (a fluid-fluid pair counts 2, fluid-wall 2, fluid-buffer
     and wall-buffer 1), the count a gather loop over the same pairs makes.
 
@@ -169,8 +172,9 @@ def symmetric_rates(
                             dvz = vz_i - vz[j]
                             v_dot_r = dvx * dx + dvy * dy + dvz * dz
                             mu = h * v_dot_r / (r2 + eta2)
-                            pressure_viscous = p_i + p_over_rho2[j] + monaghan_viscosity(
-                                alpha, c_i, sound[j], rho_i, rho[j], mu)
+                            pressure_viscous = p_i + p_over_rho2[j]
+                            if alpha is not None:  # artificial viscosity
+                                pressure_viscous += monaghan_viscosity(alpha, c_i, sound[j], rho_i, rho[j], mu)
                             m_j = mass[j]
                             if inv_w_dp is not None:  # tensile correction
                                 pressure_viscous += tensile_term(

@@ -19,7 +19,7 @@ from .equations import fluid_rates, shepard_density, wall_continuity
 from .integrator import corrector_and_final, predictor, remove_lost_fluid, save_state, time_step
 from .kernels import kernel_sigma, kernel_value
 from .neighbours import CELLS_PER_SUPPORT, CellGrid, sort_by_cell
-from .pair_loop import clear_rates, clear_xsph, finish_rates, plan_slabs, symmetric_rates
+from .pair_loop import SLABS_PER_CHUNK, clear_rates, clear_xsph, finish_rates, plan_slabs, symmetric_rates
 from .state import FLUID, ParticleState
 
 
@@ -130,12 +130,14 @@ class Simulation:
         if self.xsph:
             clear_xsph(s.n_active, s.xsph_dvx, s.xsph_dvy, s.xsph_dvz)
         self._lap("rates: clear and finish")
-        for colour in (0, 1):
-            self.pair_interactions += symmetric_rates(
-                self.slabs, colour, *xyz, *v, s.rho, s.mass, s.kind, s.p_over_rho2, s.sound,
-                s.cell, g.cell_start, g.near_walls, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma, n.alpha,
-                *a, s.drho, s.visc_rate, *options,
-            )
+        with numba.parallel_chunksize(SLABS_PER_CHUNK):  # threads take slabs as they finish
+            for colour in (0, 1):
+                self.pair_interactions += symmetric_rates(
+                    self.slabs, colour, *xyz, *v, s.rho, s.mass, s.kind, s.p_over_rho2, s.sound,
+                    s.cell, g.cell_start, g.near_walls, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma,
+                    n.alpha if n.alpha != 0.0 else None,
+                    *a, s.drho, s.visc_rate, *options,
+                )
         self._lap("pair loop")
         finish_rates(s.n_active, s.kind, *a, s.drho, s.visc_rate, *self.gravity_grid)
         self._lap("rates: clear and finish")
