@@ -35,7 +35,9 @@ from .state import GONE, WALL
 
 #: Cells per kernel support along each axis: the search visits +-reach cells around a particle.
 #: 2 (cells of side h, a 5x5x5 block) checks 125 h^3 of candidates instead of 216 h^3 for cells of
-#: side 2h, and was the faster on the bench scene (docs/performance.md).
+#: side 2h, and was the faster on the bench scene's early flow; on the developed pipe-bend flow
+#: cells of side 2h were the faster with the 2026-12-17 pair loop, not yet adopted because the
+#: results then change beyond round-off (docs/performance.md).
 CELLS_PER_SUPPORT = 2
 
 
