@@ -1,10 +1,17 @@
 """Session-wide settings of the suite (issue 21, item 7: a suite that runs in minutes).
 
-The suite runs in two pytest-xdist worker processes (``-n 2 --dist loadfile`` in
+The suite runs in two pytest-xdist worker processes (``-n 2 --dist loadgroup`` in
 pyproject.toml's addopts): most of its wall time is single-threaded Python (building reports,
 writing netCDF files, starting dask clusters and CLI subprocesses, waiting on sleeps), which one
-process leaves one of CI's two cores idle for. ``loadfile`` keeps each test file in one worker,
-so a module-scoped fixture (a shared small physics run) is computed once, not once per worker.
+process leaves one of CI's two cores idle for.
+
+Work units. ``loadgroup`` hands a worker one xdist group at a time; every test here is put in the
+group of its file (what ``--dist loadfile`` did), so a module-scoped fixture (a shared small
+physics run) is computed once, not once per worker, unless the test names a group of its own
+(``@pytest.mark.xdist_group``): a long test that shares no module fixture, so that the two
+workers can run a heavy file's tests side by side. The units are handed out in collection
+order, so the longest ones (``LONGEST_FIRST``, measured) go first: started last, one of them
+would keep one worker busy while the other had nothing left to do.
 
 Two numba processes on two cores: numba's OpenMP threads spin-wait between parallel regions and
 slow each other down many times over when two processes do so at once (README, docs/performance.md).
@@ -26,7 +33,50 @@ from __future__ import annotations
 
 import os
 
+import pytest
+
 os.environ.setdefault("OMP_WAIT_POLICY", "passive")
+
+#: The longest work units (a file, or a group named by ``xdist_group``), longest first, from
+#: ``pytest --durations=0`` on the 2-core VM (docs/performance.md, "the test suite"). The rest
+#: follow in file order; a unit missing here only starts later.
+LONGEST_FIRST = (
+    "test_straight_pipe.py",
+    "dask_real_study",
+    "cuda_conduit",
+    "gauge_cache_corrected",
+    "dask_real_kill",
+    "gauge_cache_matched",
+    "test_checkpoint.py",
+    "test_run_lock.py",
+    "test_study_dask.py",
+    "cuda_bench",
+    "test_dam_break.py",
+    "test_cli.py",
+    "test_report_build.py",
+    "test_cuda_backend.py",
+    "test_pipeline.py",
+    "test_gpu_sweep.py",
+    "test_installed_package.py",
+    "test_report_at_a_glance.py",
+    "test_inflow_2d.py",
+)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    rank = {unit: k for k, unit in enumerate(LONGEST_FIRST)}
+    units = {}
+    for item in items:
+        mark = item.get_closest_marker("xdist_group")
+        if mark is None:
+            unit = item.path.name
+            item.add_marker(pytest.mark.xdist_group(unit))
+        else:
+            unit = mark.args[0] if mark.args else mark.kwargs["name"]
+        units[item] = unit
+    # stable: a file's tests keep their order, and those in its own group stay together
+    items.sort(key=lambda item: rank.get(units[item], len(rank)))
 
 
 def pytest_sessionstart(session):

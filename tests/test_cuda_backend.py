@@ -194,6 +194,7 @@ def test_device_sort_pieces_scan_and_stabilise():
     assert np.array_equal(d_order.copy_to_host(), np.arange(cell_start[-1]))
 
 
+@pytest.mark.xdist_group("cuda_bench")  # long, and shares no module fixture: a unit of its own (tests/conftest.py)
 def test_bench_figures_name_the_backend_and_device(capsys):
     """``sphflow bench --backend cuda``: the CPU bench's figures plus the device (the simulator
     here), on a scene small enough for the simulator; --compare-backends is one comparison."""
@@ -214,6 +215,7 @@ def test_bench_figures_name_the_backend_and_device(capsys):
         bench.check_arguments(0.06, 1, 0.0, backend="gpu")
 
 
+@pytest.mark.xdist_group("cuda_conduit")  # long, and shares no module fixture: a unit of its own (tests/conftest.py)
 def test_conduit_copies_the_state_to_the_host_only_when_a_reader_is_due():
     """A tiny straight conduit (D = 0.12 m at dp = 20 mm: about 560 particles, 750 slots) with its
     buffer-zone inflow, outflow and gauge-depth match, 16 steps on both backends through

@@ -121,6 +121,7 @@ def test_bad_input_is_refused_before_anything_is_written(tmp_path):
     assert target.read_bytes() == b"an earlier result" and not (tmp_path / "run.log").exists()
 
 
+@pytest.mark.xdist_group("gauge_cache_matched")  # long, and shares no module fixture: a unit of its own (tests/conftest.py)
 def test_a_matched_column_is_cached_and_the_next_run_of_that_inflow_starts_from_it(tmp_path):
     # A loose tolerance (the largest allowed, 20%) so that the tiny run matches at its first
     # measurement (h0/D = 0.5: at h0/D = 0.6 the 20 mm lattice's column gives 22% too deep); a second run of the same inflow through a longer bend must take the column
@@ -146,6 +147,7 @@ def test_a_matched_column_is_cached_and_the_next_run_of_that_inflow_starts_from_
     assert second["particles_per_slice"] == first["particles_per_slice"]
 
 
+@pytest.mark.xdist_group("gauge_cache_corrected")  # long, and shares no module fixture: a unit of its own (tests/conftest.py)
 def test_a_cached_column_that_had_to_be_corrected_is_replaced_by_the_better_one(tmp_path):
     # A cache entry that is off (the supercritical column whose top is nearest 1.5 h0 at
     # dp = 20 mm, h0/D = 0.5: 20 particles per slice at delta_z = 1.5 dp) is the start; the

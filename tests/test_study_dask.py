@@ -220,6 +220,7 @@ stop_when_steady = false
 """
 
 
+@pytest.mark.xdist_group("dask_real_study")  # long, and shares no module fixture: a unit of its own (tests/conftest.py)
 def test_four_real_sph_runs_complete_on_a_local_cluster(tmp_path):
     # The machinery tests above use a fake run; this one runs the real solver on the workers
     # (tiny coarse runs, about 10 s each), so that a study really computes on dask end to end.
@@ -246,6 +247,7 @@ def test_four_real_sph_runs_complete_on_a_local_cluster(tmp_path):
         assert agg.sizes["run"] == 4
 
 
+@pytest.mark.xdist_group("dask_real_kill")  # long, and shares no module fixture: a unit of its own (tests/conftest.py)
 def test_a_worker_killed_in_a_real_sph_run_does_not_lose_the_run(tmp_path):
     # As the fake-run test above, with the real solver: one worker process is killed while the
     # scheduler has a run on it, and the sweep still completes every run with a valid file.

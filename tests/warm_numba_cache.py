@@ -5,8 +5,13 @@ so that the kernels compile once in one process and both workers, and the CLI su
 the tests start, load them: numba's cache is safe to read from several processes, but two
 processes saving two signatures of one kernel at the same moment can both pick the same data
 file name (numba.core.caching.IndexDataCacheFile.save), and one index would then name the other's
-code. A few steps of each kind of scene the tests build, with and without the options that add
-kernels or signatures (XSPH, tensile correction, the gather pair loop), cover them.
+code. A few steps of each kind of scene the tests build cover them, with each combination of the
+options that change a pair loop's argument types (the tensile correction's factor and XSPH's
+arrays are None when off, so each of the four on/off pairs is a signature of its own), both pair
+loops, a Shepard filter step, and a conduit run long enough to place an inflow slice.
+
+To see what a session still compiles in a worker, run the suite once with a fresh
+NUMBA_CACHE_DIR after this script and look for new ``*.nbi`` files there.
 """
 
 from __future__ import annotations
@@ -14,12 +19,19 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from sphflow.api import build_simulation  # noqa: E402
 from sphflow.config import FluidConfig, NumericsConfig, RunConfig, TimeConfig  # noqa: E402
 from sphflow.scenes import DamBreak2D, HydrostaticTank, PipeBend  # noqa: E402
+from sphflow.sph.eos import tait_pressure  # noqa: E402
+from sphflow.sph.kernels import grad_factor, kernel_sigma, kernel_value  # noqa: E402
 from test_pair_loop import OPTIONS, compare_loops  # noqa: E402
+
+#: Each on/off combination of the two options that change the pair loops' signatures.
+OPTION_SETS = [{}, OPTIONS, {"tensile_correction": True}, {"xsph_epsilon": 0.5}]
 
 
 def main() -> None:
@@ -29,15 +41,23 @@ def main() -> None:
         RunConfig(scene=bend, fluid=FluidConfig(sound_speed=35.0), numerics=NumericsConfig(dp=0.02), time=time),
         RunConfig(scene=bend, fluid=FluidConfig(sound_speed=35.0), numerics=NumericsConfig(dp=0.02, **OPTIONS),
                   time=time),
-        RunConfig(scene=DamBreak2D(), numerics=NumericsConfig(dp=0.146 / 10), time=time),
-        RunConfig(scene=DamBreak2D(), numerics=NumericsConfig(dp=0.146 / 10, **OPTIONS), time=time),
+        *(RunConfig(scene=DamBreak2D(), numerics=NumericsConfig(dp=0.146 / 10, shepard_every=2, **options), time=time)
+          for options in OPTION_SETS),
         RunConfig(scene=HydrostaticTank(dims=3), numerics=NumericsConfig(dp=0.02, alpha=0.1), time=time),
     ]
     for config in configs:
-        sim, _ = build_simulation(config)
+        sim, setup = build_simulation(config)
+        inflow = getattr(setup.facts, "inflow", None)
         for _ in range(3):
             sim.step()
+        # the inflow places its first new slice once the buffer has moved one dp
+        while inflow is not None and sim.time * inflow.velocity < 1.5 * inflow.dp and sim.steps < 500:
+            sim.step()
         compare_loops(sim)
+    fluid = FluidConfig()
+    tait_pressure(np.full(4, fluid.rho0), fluid.rho0, fluid.tait_b, fluid.gamma)  # on arrays, as the checks call it
+    sigma = kernel_sigma(0.01, 2)
+    kernel_value(0.005, 100.0, sigma), grad_factor(0.005, 100.0, sigma)  # scalars from Python, as test_kernels
 
 
 if __name__ == "__main__":
