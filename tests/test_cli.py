@@ -46,7 +46,7 @@ def test_check_dam_break_at_several_spacings_writes_the_convergence_table(tmp_pa
 
 
 def test_check_inflow_2d_writes_its_picture_and_both_snapshots_per_offset(tmp_path, capsys):
-    assert main(["check", "inflow_2d", "--dp", "0.005", "--out", str(tmp_path)]) == 0
+    assert main(["check", "inflow_2d", "--dp", "0.01", "--out", str(tmp_path)]) == 0
     folder = tmp_path / "inflow_2d"
     for offset in ("1", "1.5", "2"):
         for suffix in ("", "_early"):

@@ -6,7 +6,7 @@ exactly: a study completes on the cluster; a worker killed in the middle of a ru
 that run, which is started again on a live worker; a sweep whose client is killed (SIGINT, or
 SIGKILL with nothing left to clean up) leaves no half-written file that counts as done, and the
 rerun computes exactly the runs that are not complete. The last two run the real solver on the
-workers (tiny coarse pipe bends, about 10 s each): a four-run study, and a worker killed in the
+workers (tiny coarse pipe bends, a few seconds each): a four-run study, and a worker killed in the
 middle of a real run.
 """
 
@@ -218,14 +218,17 @@ dp = 0.02
 t_end = 0.25
 stop_when_steady = false
 """
+SHORT_T_END = 0.1
 
 
 @pytest.mark.xdist_group("dask_real_study")  # long, and shares no module fixture: a unit of its own (tests/conftest.py)
 def test_four_real_sph_runs_complete_on_a_local_cluster(tmp_path):
     # The machinery tests above use a fake run; this one runs the real solver on the workers
-    # (tiny coarse runs, about 10 s each), so that a study really computes on dask end to end.
+    # (tiny coarse runs, a few seconds each), so that a study really computes on dask end to end.
+    # 0.1 s, not the kill test's 0.25 s: no worker is killed here, so a run need not last long,
+    # and 0.1 s is still some 600 steps.
     (tmp_path / "scenes").mkdir()
-    (tmp_path / "scenes" / "tiny.toml").write_text(TINY)
+    (tmp_path / "scenes" / "tiny.toml").write_text(TINY.replace("t_end = 0.25", f"t_end = {SHORT_T_END}"))
     (tmp_path / "real.toml").write_text(REAL)
     study = load_study(tmp_path / "real.toml")
     executor = DaskExecutor(workers=2, threads_per_worker=1, dashboard_address=None)
@@ -242,7 +245,7 @@ def test_four_real_sph_runs_complete_on_a_local_cluster(tmp_path):
     for spec in study.runs:
         ds = read_run_file(tmp_path / "results" / "real" / "runs" / f"{spec.run_id}.nc")
         assert ds.attrs["run_id"] == spec.run_id and int(ds.attrs["steps"]) > 100
-        assert float(ds["time"][-1]) == pytest.approx(0.25, abs=0.011)
+        assert float(ds["time"][-1]) == pytest.approx(SHORT_T_END, abs=0.011)
     with xr.open_dataset(tmp_path / "results" / "real" / "study.nc") as agg:
         assert agg.sizes["run"] == 4
 
