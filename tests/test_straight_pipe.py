@@ -1,21 +1,30 @@
 """Uniform supercritical flow in a straight pipe (issue 3, item 8).
 
-The calibration inflow (h0/D = 0.6, Fr0 = 2.28) in the D = 0.15 m pipe at dp = 10 mm, with
-the gauge-depth match on (sphflow.scenes.gauge_matching). Once the match has settled (from its
-last change of the column plus the controller's own delay, the travel time of the slow
-characteristic to the gauge), the issue's tolerances apply:
+The calibration inflow (h0/D = 0.6, Fr0 = 2.28) in the D = 0.15 m pipe, with the gauge-depth
+match on (sphflow.scenes.gauge_matching), at dp = 12.5 mm in the default suite and at the
+issue's 10 mm under ``pytest -m slow`` (the same tests, parametrized). Once the match has settled
+(from its last change of the column plus the controller's own delay, the travel time of the slow
+characteristic to the gauge), the issue's tolerances apply, the same at both spacings:
 
 - the time-mean gauge depth is within 5% of h0 (the controller aims at 2%; the rest is the
-  sampling noise of a depth that swings by about +-2% over 0.1 s at this spacing);
+  sampling noise of a depth that swings by about +-2% over 0.1 s at 10 mm);
 - the discharge through the gauge is within 3% of Q;
 - no particle leaks through the wall, and none is lost from the domain or for bad density.
 The controller's own 2% target is not asserted: its reading has a standard deviation of 1-1.5%
-of h0 at this spacing, so whether the last reading falls inside 2% is round-off-sensitive. The
-settled flow is what the issue bounds. Measured (2 cores, ba1ae51): the first column gave
+of h0 at 10 mm, so whether the last reading falls inside 2% is round-off-sensitive. The
+settled flow is what the issue bounds. Measured (2 cores, ba1ae51) at 10 mm: the first column gave
 0.0922 m, one correction 0.0910 m (matched, h0 = 0.09 m); the settled mean depth is 1.9% above
 h0 and the discharge 1.0% above Q. With the pair loop's sums taken in another order (53a3a9a,
 reverted; the same sums to 1e-16) the last reading was 0.0919 m, 2.15%, too late for a second
 correction, and the settled flow +1.5% and +0.5%.
+
+At 12.5 mm (measured 2026-12-17, 1 numba thread): the first column (54 particles per slice)
+gave 0.0873 m, one correction (56) 0.0918 m, matched at 0.82 s; over the settled 0.72-0.9 s the
+mean depth is 1.9% above h0, the discharge 0.05% below Q and the mean velocity equal to Q / A to
+0.01%, no particle lost. A single discharge sample there swings by 2.9% (standard deviation), so
+the mean of its 18 samples is good to about 0.7%, well inside 3%. 15 mm was tried and not taken:
+its settled discharge was 2.1% below Q with a 1% standard error of the mean, too near 3% for a
+test that must not flip with the summation order.
 """
 
 import numpy as np
@@ -25,15 +34,22 @@ from sphflow.api import build_simulation
 from sphflow.config import NumericsConfig, RunConfig, TimeConfig
 from sphflow.scenes import StraightPipe
 
-DP = 0.01
+COARSE_DP = 0.0125
+
+#: (dp [m], sample interval [s]): the CI spacing, and the issue's 10 mm under ``pytest -m slow``
+#: (about 2.5x the cost). The gauge's discharge swings more from sample to sample at the coarser
+#: spacing (fewer particles in its band), so its mean takes twice the samples there; sampling
+#: only reads the state, so the run itself is the same.
+SPACINGS = [pytest.param((COARSE_DP, 0.01), id="12.5mm"), pytest.param((0.01, 0.02), id="10mm", marks=pytest.mark.slow)]
 
 
-@pytest.fixture(scope="module")
-def uniform_run():
+@pytest.fixture(scope="module", params=SPACINGS)
+def uniform_run(request):
+    dp, interval = request.param
     scene = StraightPipe(length=0.5, gauge_distance=0.2)
     # A fixed-length run (this test steps it to t_end itself and checks the settled part), so the
     # controller may correct until late in it.
-    config = RunConfig(scene=scene, numerics=NumericsConfig(dp=DP, alpha=0.0),
+    config = RunConfig(scene=scene, numerics=NumericsConfig(dp=dp, alpha=0.0),
                        time=TimeConfig(t_end=0.9, stop_when_steady=False))
     sim, setup = build_simulation(config)
     probe = setup.facts.probe
@@ -43,14 +59,14 @@ def uniform_run():
     def sample(s):
         r = probe.sample(s.state)
         band = probe.section_particles(s.state, gauge)
-        centre = np.abs(band["eta"]) < DP
-        top = band["zeta"][centre].max() + 0.5 * DP if centre.any() else np.nan
+        centre = np.abs(band["eta"]) < dp
+        top = band["zeta"][centre].max() + 0.5 * dp if centre.any() else np.nan
         # wetted area: the band's particle volume (dp^3 each at rho0; the density deviates < 1%) per length
-        area = band["eta"].size * DP**3 / (2.0 * DP)
+        area = band["eta"].size * dp**3 / (2.0 * dp)
         rows.append((s.time, r["depth"][gauge], r["discharge"][gauge], probe.leaked(s.state),
                      *r["surface_elevation"][gauge], top, area, band["u"].mean() if band["u"].size else np.nan))
 
-    sim.run(0.9, sample=sample, sample_interval=0.02)
+    sim.run(0.9, sample=sample, sample_interval=interval)
     return np.array(rows), setup.facts, sim
 
 
@@ -72,19 +88,27 @@ def test_gauge_depth_is_h0(uniform_run):
     assert abs(settled(rows, facts)[:, 1].mean() / facts.h0 - 1.0) < 0.05
 
 
-@pytest.mark.xfail(strict=True, reason=(
+CROSS_WAVE = pytest.mark.xfail(strict=True, reason=(
     "issue 17 item 3, open: the approach flow carries a standing cross-wave from the inflow section "
     "(docs/method.md), and the gauge sits near its crest. With the column at 1.5 dp and its partial "
-    "row spread (4055a53), measured 2026-12-17: inner wall band 0.1068 m against 0.0940 m on the "
+    "row spread (4055a53), measured 2026-12-17 at 10 mm: inner wall band 0.1068 m against 0.0940 m on the "
     "centreline, 1.3 dp (before, at 2 dp with a central partial row: 1.0-1.3 dp here, 2.0 dp at the "
     "crest of a 1 m pipe)"))
-def test_approach_flow_is_flat_across_the_section(uniform_run):
+
+
+def test_approach_flow_is_flat_across_the_section(uniform_run, request):
     """Wall bands against the centreline, both read as the highest particle + dp/2 (the same
-    measure, so its own bias cancels), time means over the settled flow: within 1 dp."""
-    rows, facts, _ = uniform_run
+    measure, so its own bias cancels), time means over the settled flow: within 1 dp. At 10 mm
+    the cross-wave is larger than that (an expected failure, strict, so that its fix is seen). At
+    12.5 mm it is 0.6 dp (7.5 mm: walls 0.0984 m, centreline 0.0909 m, measured 2026-12-17), so
+    there the bound is asserted: it holds the cross-wave where it is at that spacing."""
+    rows, facts, sim = uniform_run
+    dp = sim.numerics.dp
+    if dp < COARSE_DP:
+        request.applymarker(CROSS_WAVE)
     late = settled(rows, facts)
     inner, outer, centre = late[:, 4].mean(), late[:, 5].mean(), late[:, 6].mean()
-    assert abs(inner - centre) < DP and abs(outer - centre) < DP, (inner, outer, centre)
+    assert abs(inner - centre) < dp and abs(outer - centre) < dp, (inner, outer, centre)
 
 
 def test_mean_velocity_is_q_over_the_wetted_area(uniform_run):
