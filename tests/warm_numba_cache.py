@@ -8,7 +8,8 @@ file name (numba.core.caching.IndexDataCacheFile.save), and one index would then
 code. A few steps of each kind of scene the tests build cover them, with each combination of the
 options that change a pair loop's argument types (the tensile correction's factor and XSPH's
 arrays are None when off, so each of the four on/off pairs is a signature of its own), both pair
-loops, a Shepard filter step, and a conduit run long enough to place an inflow slice.
+loops, a Shepard filter step, a conduit run long enough to place an inflow slice, and its
+section probe.
 
 To see what a session still compiles in a worker, run the suite once with a fresh
 NUMBA_CACHE_DIR after this script and look for new ``*.nbi`` files there.
@@ -54,6 +55,9 @@ def main() -> None:
         while inflow is not None and sim.time * inflow.velocity < 1.5 * inflow.dp and sim.steps < 500:
             sim.step()
         compare_loops(sim)
+        probe = getattr(setup.facts, "probe", None)
+        if probe is not None:
+            probe.sample(sim.state)  # the section probe's colour function (sphflow.diagnostics.sections)
     fluid = FluidConfig()
     tait_pressure(np.full(4, fluid.rho0), fluid.rho0, fluid.tait_b, fluid.gamma)  # on arrays, as the checks call it
     sigma = kernel_sigma(0.01, 2)
