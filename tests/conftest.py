@@ -25,8 +25,8 @@ The kernels compile once per session: they are ``cache=True`` (numba's on-disk c
 ``sphflow/sph/__pycache__``), and before the workers start, the controller runs
 tests/warm_numba_cache.py, which compiles every kernel signature the tests use (that script says
 why two workers must not compile them at once). The workers and the CLI subprocesses the tests
-start then load them. Without xdist (``-p no:xdist`` or ``-n 0``) there is one process, which
-compiles each kernel at its first call, so nothing is warmed.
+start then load them. With ``-n 0`` (``-p no:xdist`` alone refuses addopts' ``-n 2``) there is
+one process, which compiles each kernel at its first call, so nothing is warmed.
 """
 
 from __future__ import annotations
