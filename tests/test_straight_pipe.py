@@ -18,13 +18,13 @@ h0 and the discharge 1.0% above Q. With the pair loop's sums taken in another or
 reverted; the same sums to 1e-16) the last reading was 0.0919 m, 2.15%, too late for a second
 correction, and the settled flow +1.5% and +0.5%.
 
-At 12.5 mm (measured 2026-12-17, 1 numba thread): the first column (54 particles per slice)
-gave 0.0873 m, one correction (56) 0.0918 m, matched at 0.82 s; over the settled 0.72-0.9 s the
-mean depth is 1.9% above h0, the discharge 0.05% below Q and the mean velocity equal to Q / A to
-0.01%, no particle lost. A single discharge sample there swings by 2.9% (standard deviation), so
-the mean of its 18 samples is good to about 0.7%, well inside 3%. 15 mm was tried and not taken:
-its settled discharge was 2.1% below Q with a 1% standard error of the mean, too near 3% for a
-test that must not flip with the summation order.
+At 12.5 mm (measured 2026-12-17 with 1 numba thread; with the suite's 2 it passes too): the
+first column (54 particles per slice) gave 0.0873 m, one correction (56) 0.0918 m, matched at
+0.82 s; over the settled 0.72-0.9 s the mean depth is 1.9% above h0, the discharge 0.05% below
+Q and the mean velocity equal to Q / A to 0.01%, no particle lost. A single discharge sample
+there swings by 2.9% (standard deviation), so the mean of its 18 samples is good to about 0.7%,
+well inside 3%. 15 mm was tried and not taken: its settled discharge was 2.1% below Q with a 1%
+standard error of the mean, too near 3% for a test that must not flip with the summation order.
 """
 
 import numpy as np
@@ -40,7 +40,8 @@ COARSE_DP = 0.0125
 #: (about 2.5x the cost). The gauge's discharge swings more from sample to sample at the coarser
 #: spacing (fewer particles in its band), so its mean takes twice the samples there; sampling
 #: only reads the state, so the run itself is the same.
-SPACINGS = [pytest.param((COARSE_DP, 0.01), id="12.5mm"), pytest.param((0.01, 0.02), id="10mm", marks=pytest.mark.slow)]
+SPACINGS = [pytest.param((COARSE_DP, 0.01), id="12.5mm"),
+            pytest.param((0.01, 0.02), id="10mm", marks=pytest.mark.slow)]
 
 
 @pytest.fixture(scope="module", params=SPACINGS)
