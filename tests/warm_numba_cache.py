@@ -7,9 +7,9 @@ processes saving two signatures of one kernel at the same moment can both pick t
 file name (numba.core.caching.IndexDataCacheFile.save), and one index would then name the other's
 code. A few steps of each kind of scene the tests build cover them, with each combination of the
 options that change a pair loop's argument types (the tensile correction's factor and XSPH's
-arrays are None when off, so each of the four on/off pairs is a signature of its own), both pair
-loops, a Shepard filter step, a conduit run long enough to place an inflow slice, and its
-section probe.
+arrays are None when off, so each of the four on/off pairs is a signature of its own; so is the
+artificial viscosity, None at alpha = 0, which doubles them), both pair loops, a Shepard filter
+step, a conduit run long enough to place an inflow slice, and its section probe.
 
 To see what a session still compiles in a worker, run the suite once with a fresh
 NUMBA_CACHE_DIR after this script and look for new ``*.nbi`` files there.
@@ -42,8 +42,9 @@ def main() -> None:
         RunConfig(scene=bend, fluid=FluidConfig(sound_speed=35.0), numerics=NumericsConfig(dp=0.02), time=time),
         RunConfig(scene=bend, fluid=FluidConfig(sound_speed=35.0), numerics=NumericsConfig(dp=0.02, **OPTIONS),
                   time=time),
-        *(RunConfig(scene=DamBreak2D(), numerics=NumericsConfig(dp=0.146 / 10, shepard_every=2, **options), time=time)
-          for options in OPTION_SETS),
+        *(RunConfig(scene=DamBreak2D(), numerics=NumericsConfig(dp=0.146 / 10, shepard_every=2, alpha=alpha, **options),
+                    time=time)
+          for options in OPTION_SETS for alpha in (0.1, 0.0)),
         RunConfig(scene=HydrostaticTank(dims=3), numerics=NumericsConfig(dp=0.02, alpha=0.1), time=time),
     ]
     for config in configs:
