@@ -15,7 +15,10 @@ bend section in units of dp, and what each run cost (simulated time, particle-st
 time). A pair "agrees" when the class is the same, each angle within one section, both walls
 within the tolerance at every bend section (default 1 dp: a wall elevation is the top of a
 band of particles, so one dp is what the probe resolves), the gauge depths within the gauge
-tolerance of each other and xi within the noise. Writes ``<out>/<study>/comparison.csv`` (one
+tolerance of each other and xi within the noise (a lower bound on xi's uncertainty: at 15 mm a
+change of the summation order alone moved xi by four times its window noise,
+docs/performance.md, so a pair that differs only in xi needs more runs before it means
+anything). Writes ``<out>/<study>/comparison.csv`` (one
 row per pair) and, per pair, ``comparison_<label>.csv`` and ``.png`` of the wall profiles.
 Exit status 1 when a pair does not agree or a run did not complete.
 """
