@@ -86,8 +86,9 @@ class ConduitInflow:
     """With prefill: 'upstream' fills the reach from the inflow to the bend start; 'conduit'
     carries the same state (depth h0, speed Q / (n dp^2) along the local axis, hydrostatic
     density) on through the bend and the downstream reach to the outflow, so that no front has
-    to cross the domain and a run may stop one carry time plus two steady windows after the
-    start (sphflow.scenes.steady_watch)."""
+    to cross the domain; such a run may stop once the inflow's state has passed the farthest
+    probed section and two steady windows have followed (sphflow.scenes.steady_watch). It
+    reaches the same steady state as 'upstream' and saves no particle-steps (docs/method.md)."""
 
 
 @dataclass(frozen=True)
@@ -206,8 +207,8 @@ def resolve_inflow(scene, config: RunConfig) -> InflowSpec:
     else:
         column = uniform_velocity_column(D, dp, offset, h0, discharge, g)
     match = scene.match_gauge and not scene.buffer_rows and scene.inflow_mode == "recycle"
-    return InflowSpec(D, h0, discharge, offset, column, scene.inflow_mode, scene.prefill, scene.prefill_extent, match,
-                      scene.gauge_tolerance, scene.gauge_corrections)
+    return InflowSpec(D, h0, discharge, offset, column, scene.inflow_mode, scene.prefill, scene.prefill_extent,
+                      match, scene.gauge_tolerance, scene.gauge_corrections)
 
 
 def max_conduit_speed(scene, config: RunConfig, drop: float) -> float:
@@ -317,8 +318,8 @@ def prefill_state(config: RunConfig, centreline: Centreline,
     if not inflow.prefill:
         return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
     section = water_column(inflow.diameter, dp, inflow.h0 + 1e-9 * dp, dp)
-    points = sweep_section(centreline, section, centreline.s_inflow, prefill_reach_end(centreline, inflow.prefill_extent),
-                           dp)
+    end = prefill_reach_end(centreline, inflow.prefill_extent)
+    points = sweep_section(centreline, section, centreline.s_inflow, end, dp)
     speed = inflow.discharge / (len(section) * dp * dp)
     s, _, zeta = centreline.locate(points[:, 0], points[:, 1], points[:, 2])
     _, _, tx, ty, _, _ = centreline.frame(s)
