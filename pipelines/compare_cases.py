@@ -26,6 +26,7 @@ Exit status 1 when a pair does not agree or a run did not complete.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import re
 import sys
@@ -125,12 +126,28 @@ def plot(table: pd.DataFrame, label: str, ref_label: str, diameter: float, path:
     save_figure(fig, path.parent, path.stem, f"{label} against {ref_label}")
 
 
+def parse_value(text: str):
+    """A command-line value as the study file would hold it: true/false, a number, or a string."""
+    try:
+        return json.loads(text)
+    except (json.JSONDecodeError, TypeError):
+        return text
+
+
+def same_value(a, b) -> bool:
+    if isinstance(a, bool) or isinstance(b, bool):
+        return a is b
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return math.isclose(a, b, rel_tol=1e-12, abs_tol=0.0)
+    return a == b
+
+
 def reference_of(spec, runs, vary: str, value) -> str | None:
     """The label of the run that differs from ``spec`` only in ``vary``, which holds ``value`` there."""
     mine = {k: v for k, v in flatten(to_dict(spec.config, include_output=False)).items() if k != vary}
     for label, other in runs.items():
         theirs = flatten(to_dict(other.config, include_output=False))
-        if str(theirs.get(vary)) == str(value) and {k: v for k, v in theirs.items() if k != vary} == mine:
+        if same_value(theirs.get(vary), value) and {k: v for k, v in theirs.items() if k != vary} == mine:
             return label
     return None
 
@@ -143,8 +160,9 @@ def pairs(study, reference_case: str | None, vary: str | None, value) -> list[tu
                              f"allowed {', '.join(map(repr, runs))}")
         return [(label, reference_case) for label in runs if label != reference_case]
     out = []
+    value = parse_value(value) if isinstance(value, str) else value
     for label, spec in runs.items():
-        if str(flatten(to_dict(spec.config, include_output=False)).get(vary)) == str(value):
+        if same_value(flatten(to_dict(spec.config, include_output=False)).get(vary), value):
             continue
         ref = reference_of(spec, runs, vary, value)
         if ref is None:

@@ -60,7 +60,10 @@ def test_two_spacings_differ_where_their_results_do(kept):
 def test_pairs_by_a_varied_parameter(kept):
     module = compare_cases()
     study, _, _ = kept
-    todo = module.pairs(study, None, "numerics.dp", 0.0045)
-    assert sorted(todo) == sorted((label, "dp/dp=0.0045") for label in ("dp/dp=0.0035", "dp/dp=0.006", "dp/dp=0.007"))
+    expected = sorted((label, "dp/dp=0.0045") for label in ("dp/dp=0.0035", "dp/dp=0.006", "dp/dp=0.007"))
+    assert sorted(module.pairs(study, None, "numerics.dp", 0.0045)) == expected
+    assert sorted(module.pairs(study, None, "numerics.dp", "0.0045")) == expected  # as the command line gives it
+    assert module.parse_value("false") is False and module.parse_value("upstream") == "upstream"
+    assert not module.same_value(False, 0) and module.same_value(0.0045, 0.0045000000000001)
     with pytest.raises(SystemExit, match="is not a case"):
         module.pairs(study, "nope", None, None)
