@@ -15,8 +15,6 @@ What it must be: the uniform-flow state of the upstream prefill carried along th
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
@@ -25,7 +23,9 @@ from sphflow.config import ConfigError, identity_dict, run_id
 from sphflow.scenefile import load_scene_file
 from sphflow.scenes.conduit import run_time_needed
 from sphflow.scenes.estimate import particle_count
+from sphflow.scenes.pipe_geometry import sweep_section, water_column
 from sphflow.scenes.steady_watch import TRANSITS_BEFORE_STEADY
+from sphflow.sph.eos import hydrostatic_density
 from sphflow.sph.state import FLUID
 
 SCENE = "studies/scenes/calibration_helical.toml"
@@ -48,7 +48,7 @@ def fluid_arrays(state):
 
 
 def test_the_default_is_the_upstream_prefill_and_keeps_the_run_id():
-    config_default, state_default, _ = built(None)
+    config_default, state_default, facts_default = built(None)
     config_upstream, state_upstream, _ = built("upstream")
     assert config_default.scene.prefill_extent == "upstream"
     assert "prefill_extent" not in identity_dict(config_default)["scene"]
@@ -59,7 +59,19 @@ def test_the_default_is_the_upstream_prefill_and_keeps_the_run_id():
     s, _, _ = config_default.scene.centreline.locate(a["x"], a["y"], a["z"])
     assert s.max() < 0.0  # upstream only
     assert np.all(a["vy"] == 0.0)
-    _, _, conduit = built("conduit")
+    # the start of before 3f12de6, written out: the section lattice swept from the inflow to the
+    # bend start, all at Q / (n dp^2) along x, hydrostatic below h0
+    scene, line = config_default.scene, config_default.scene.centreline
+    h0 = scene.h0_over_D * scene.diameter
+    section = water_column(scene.diameter, DP, h0 + 1e-9 * DP, DP)
+    points = sweep_section(line, section, line.s_inflow, 0.0, DP)
+    discharge = facts_default.discharge
+    np.testing.assert_array_equal(np.sort(a["x"]), np.sort(points[:, 0]))
+    assert len(a["x"]) == len(points)
+    np.testing.assert_array_equal(a["vx"], discharge / (len(section) * DP * DP))
+    _, _, zeta = line.locate(a["x"], a["y"], a["z"])
+    f = config_default.fluid
+    np.testing.assert_array_equal(a["rho"], hydrostatic_density(h0 - zeta, f.rho0, f.tait_b, f.gamma, f.gravity))
     assert run_id(load_scene_file(SCENE, {"numerics.dp": DP, "scene.prefill_extent": "conduit"})) != run_id(config_default)
 
 
