@@ -28,7 +28,7 @@ from .base import SceneSetup, check_positive, wall_layers
 from .conduit_facts import ConduitFacts
 from .gauge_matching import Column, GaugeDepthController, full_rows_column, row_top, uniform_velocity_column
 from .pipe_geometry import Centreline, sweep_section, wall_ring, water_column
-from .steady_watch import TRANSITS_BEFORE_STEADY, SteadyWatch, steady_watch_of
+from .steady_watch import TRANSITS_BEFORE_STEADY, SteadyWatch, is_filled_to_outflow, steady_watch_of
 
 #: How far the start's uniform-flow state reaches (ConduitInflow.prefill_extent).
 PREFILL_EXTENTS = ("upstream", "conduit")
@@ -295,7 +295,7 @@ def build_conduit(config: RunConfig, centreline: Centreline, inflow: InflowSpec,
         buffer_velocity=velocity, buffer_rows=column.rows, buffer_offset=inflow.buffer_offset,
         particles_per_buffer_slice=len(template), wall_particles=len(walls), inflow=inflow_hook,
         outflow=outflow_hook, probe=probe, sections=sections, gauge_controller=controller,
-        filled_to_outflow=inflow.prefill and inflow.prefill_extent == "conduit",
+        filled_to_outflow=is_filled_to_outflow(inflow.prefill, inflow.prefill_extent),
         steady_window=t.steady_window)
     return SceneSetup(state, tuple(lo), tuple(hi), 3, facts, hooks)
 

@@ -100,8 +100,13 @@ class SteadyWatch:
 def steady_watch_of(scene, config, centreline: Centreline, sections: Sequence[Section],
                     velocity: float) -> SteadyWatch:
     """The SteadyWatch of a conduit scene's configuration: filled to the outflow at the start or not."""
-    filled = getattr(scene, "prefill", False) is True and getattr(scene, "prefill_extent", "upstream") == "conduit"
+    filled = is_filled_to_outflow(getattr(scene, "prefill", False), getattr(scene, "prefill_extent", "upstream"))
     return SteadyWatch(centreline, sections, velocity, filled, config.time.steady_window)
 
 
-__all__ = ["WATCHED_KINDS", "TRANSITS_BEFORE_STEADY", "SteadyWatch", "steady_watch_of"]
+def is_filled_to_outflow(prefill, prefill_extent: str) -> bool:
+    """Whether a conduit with these start options holds water from the inflow to the outflow at t = 0."""
+    return prefill is True and prefill_extent == "conduit"
+
+
+__all__ = ["WATCHED_KINDS", "TRANSITS_BEFORE_STEADY", "SteadyWatch", "is_filled_to_outflow", "steady_watch_of"]
