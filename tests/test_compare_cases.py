@@ -24,9 +24,9 @@ def compare_cases():
 
 @pytest.fixture(scope="module")
 def kept():
-    study = load_study(REPO / "studies" / "sensitivity_dp.toml")
+    study = load_study(REPO / "studies" / "sensitivity_dp_delta_z_1p5dp.toml")
     runs = {spec.label: spec for spec in study.runs}
-    folder = REPO / "results" / "sensitivity_dp" / "runs"
+    folder = REPO / "results" / "sensitivity_dp_delta_z_1p5dp" / "runs"
     data = {label: read_run_file(folder / f"{runs[label].run_id}.nc") for label in ("dp/dp=0.0045", "dp/dp=0.007")}
     return study, runs, data
 
@@ -60,7 +60,7 @@ def test_two_spacings_differ_where_their_results_do(kept):
 def test_pairs_by_a_varied_parameter(kept):
     module = compare_cases()
     study, _, _ = kept
-    expected = sorted((label, "dp/dp=0.0045") for label in ("dp/dp=0.0035", "dp/dp=0.006", "dp/dp=0.007"))
+    expected = sorted((label, "dp/dp=0.0045") for label in ("dp/dp=0.006", "dp/dp=0.007"))
     assert sorted(module.pairs(study, None, "numerics.dp", 0.0045)) == expected
     assert sorted(module.pairs(study, None, "numerics.dp", "0.0045")) == expected  # as the command line gives it
     assert module.parse_value("false") is False and module.parse_value("upstream") == "upstream"

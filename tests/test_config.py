@@ -457,7 +457,7 @@ def test_saved_parameters_with_the_added_fields_rebuild_the_same_run():
         assert rebuilt.numerics == numerics and run_id(rebuilt) == run_id(config)
 
 
-KEPT_RUNS = sorted(path for study in ("sensitivity_dp", "sensitivity_dp_delta_z_2dp")
+KEPT_RUNS = sorted(path for study in ("sensitivity_dp", "sensitivity_dp_delta_z_1p5dp", "sensitivity_dp_delta_z_2dp")
                    for path in (Path(__file__).resolve().parents[1] / "results" / study / "runs").glob("*.nc"))
 
 

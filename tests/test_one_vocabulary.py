@@ -78,7 +78,7 @@ def _line_of(name: str, text: str) -> int:
     return next(i for i, line in enumerate((PACKAGE / name).read_text().splitlines(), 1) if line.startswith(text))
 
 
-@pytest.mark.parametrize("path", ["sensitivity_dp/runs/257ceaf9707a.nc",
+@pytest.mark.parametrize("path", ["sensitivity_dp_delta_z_1p5dp/runs/257ceaf9707a.nc",
                                   "sensitivity_dp_delta_z_2dp/runs/577705e4e642.nc"], ids=["today", "old"])
 def test_read_summary_reads_kept_run_files(path):
     """A run file of today's schema and one written before beta_invert and gauge_met existed."""

@@ -155,8 +155,10 @@ def test_a_cached_column_that_had_to_be_corrected_is_replaced_by_the_better_one(
     # so the next run of this inflow does not repeat the work. An entry that does not fit the
     # lattice at all is ignored, not a crash.
     base = tiny_bend()
+    # delta_z pinned at 1.5 dp (the default until 2026-12-17): the lattice counts this scenario
+    # was measured on; what it tests is the cache, not the column's gap
     scene = PipeBend(upstream_length=0.3, downstream_length=0.2, gauge_distance=0.1, h0_over_D=0.5, froude=3.0,
-                     gauge_tolerance=0.2)
+                     gauge_tolerance=0.2, buffer_offset_dp=1.5)
     time = TimeConfig(t_end=0.6, output_interval=0.01, stop_when_steady=False)
     config = RunConfig(scene=scene, fluid=base.fluid, numerics=base.numerics, time=time)
     cache = GaugeCache(tmp_path / "cache")

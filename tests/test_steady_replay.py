@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parent.parent
 #: matched), the stability study (15 mm, a choking run never steady and an inconclusive one) and
 #: the 7 mm calibration run (no time left for the gauge match's second correction).
 KEPT = ["results/onset_search_15mm/runs/e21d05675426.nc", "results/stability_15mm/runs/206d668c4333.nc",
-        "results/stability_15mm/runs/736e67ea19d9.nc", "results/sensitivity_dp/runs/257ceaf9707a.nc"]
+        "results/stability_15mm/runs/736e67ea19d9.nc", "results/sensitivity_dp_delta_z_1p5dp/runs/257ceaf9707a.nc"]
 
 
 def _same(a: float, b: float) -> bool:

@@ -10,21 +10,23 @@ characteristic to the gauge), the issue's tolerances apply, the same at both spa
   sampling noise of a depth that swings by about +-2% over 0.1 s at 10 mm);
 - the discharge through the gauge is within 3% of Q;
 - no particle leaks through the wall, and none is lost from the domain or for bad density.
+- the free surface is flat across the section within 1 dp (issue 17 item 3);
+- the band's mean velocity is Q over the wetted area the flow really has within 3%.
 The controller's own 2% target is not asserted: its reading has a standard deviation of 1-1.5%
 of h0 at 10 mm, so whether the last reading falls inside 2% is round-off-sensitive. The
-settled flow is what the issue bounds. Measured (2 cores, ba1ae51) at 10 mm: the first column gave
-0.0922 m, one correction 0.0910 m (matched, h0 = 0.09 m); the settled mean depth is 1.9% above
-h0 and the discharge 1.0% above Q. With the pair loop's sums taken in another order (53a3a9a,
-reverted; the same sums to 1e-16) the last reading was 0.0919 m, 2.15%, too late for a second
-correction, and the settled flow +1.5% and +0.5%.
+settled flow is what the issue bounds.
 
-At 12.5 mm (measured 2026-12-17 with 1 numba thread; with the suite's 2 it passes too): the
-first column (54 particles per slice) gave 0.0873 m, one correction (56) 0.0918 m, matched at
-0.82 s; over the settled 0.72-0.9 s the mean depth is 1.9% above h0, the discharge 0.05% below
-Q and the mean velocity equal to Q / A to 0.01%, no particle lost. A single discharge sample
-there swings by 2.9% (standard deviation), so the mean of its 18 samples is good to about 0.7%,
-well inside 3%. 15 mm was tried and not taken: its settled discharge was 2.1% below Q with a 1%
-standard error of the mean, too near 3% for a test that must not flip with the summation order.
+Measured 2026-12-17 (one numba thread, the column at delta_z = dp, the default since then):
+at 10 mm the first column (98 particles per slice) gave 0.0911 m, matched; the settled mean
+depth is 1.2% above h0, the discharge 1.4% below Q, the mean velocity 1.4% below Q / A, the
+wall bands 0.10 dp above the centreline. At 12.5 mm the first column (54) gave 0.0843 m, one
+correction (56) 0.0882 m with no time for another; settled: depth 2.1% below h0, discharge
+0.4% below Q, velocity 0.3% below Q / A, wall bands 0.45 dp above the centreline, no particle
+lost. A single discharge sample at 12.5 mm swings by about 3% (standard deviation), so the mean
+of its 18 samples is good to about 0.7%, well inside 3%. With the column at delta_z = 1.5 dp
+(before) the wall bands stood 1.1-1.3 dp above the centreline at 10 mm, and with the pair loop's
+sums in another order (the same sums to 1e-16) the settled depth moved by 0.4% of h0 and the
+wall bands by 0.2 dp: the round-off spread these bounds leave room for.
 """
 
 import numpy as np
@@ -89,24 +91,15 @@ def test_gauge_depth_is_h0(uniform_run):
     assert abs(settled(rows, facts)[:, 1].mean() / facts.h0 - 1.0) < 0.05
 
 
-CROSS_WAVE = pytest.mark.xfail(strict=True, reason=(
-    "issue 17 item 3, open: the approach flow carries a standing cross-wave from the inflow section "
-    "(docs/method.md), and the gauge sits near its crest. With the column at 1.5 dp and its partial "
-    "row spread (4055a53), measured 2026-12-17 at 10 mm: inner wall band 0.1068 m against 0.0940 m on the "
-    "centreline, 1.3 dp (before, at 2 dp with a central partial row: 1.0-1.3 dp here, 2.0 dp at the "
-    "crest of a 1 m pipe)"))
-
-
-def test_approach_flow_is_flat_across_the_section(uniform_run, request):
+def test_approach_flow_is_flat_across_the_section(uniform_run):
     """Wall bands against the centreline, both read as the highest particle + dp/2 (the same
-    measure, so its own bias cancels), time means over the settled flow: within 1 dp. At 10 mm
-    the cross-wave is larger than that (an expected failure, strict, so that its fix is seen). At
-    12.5 mm it is 0.6 dp (7.5 mm: walls 0.0984 m, centreline 0.0909 m, measured 2026-12-17), so
-    there the bound is asserted: it holds the cross-wave where it is at that spacing."""
+    measure, so its own bias cancels), time means over the settled flow: within 1 dp (issue 17
+    item 3). The standing cross-wave this bounds came from the buffer column's gap: at delta_z =
+    1.5 dp it was 1.1-1.3 dp at 10 mm (a strict expected failure here until 2026-12-17); with the
+    column at delta_z = dp, measured 2026-12-17 with one numba thread: 0.10 dp at 10 mm, 0.45 dp
+    at 12.5 mm (0.38 dp at 7.5 mm)."""
     rows, facts, sim = uniform_run
     dp = sim.numerics.dp
-    if dp < COARSE_DP:
-        request.applymarker(CROSS_WAVE)
     late = settled(rows, facts)
     inner, outer, centre = late[:, 4].mean(), late[:, 5].mean(), late[:, 6].mean()
     assert abs(inner - centre) < dp and abs(outer - centre) < dp, (inner, outer, centre)

@@ -62,12 +62,15 @@ class ConduitInflow:
     """Inflow Froude number Fr0 = Q / sqrt(g D h0^4)."""
     gauge_distance: float = 0.3
     """Distance of the gauging section upstream of the bend start (straight pipe: of its end) [m]."""
-    buffer_offset_dp: float = 1.5
-    """delta_z / dp: gap between the first wall layer and the buffer column. The reference paper
-    sets it to the distance its dynamic boundary particles keep the fluid from the wall (about
-    2 dp in its code, its Fig. 5), and found no free-surface disturbance at 1.5 dp; sphflow's keep
-    the fluid 1.40-1.47 dp away (docs/method.md), and a column further out drops and spreads
-    after the inflow section into a standing cross-wave (1.7 dp high at the walls at 2 dp)."""
+    buffer_offset_dp: float = 1.0
+    """delta_z / dp: the closest distance from the first wall layer to the buffer column. The
+    reference paper chose it by the pressure the entering water raises in the walls (its section
+    1; 2 dp in its code). In the circular pipe the column is a square lattice, so its particles
+    next to the wall stand delta_z to delta_z + dp from it: at delta_z = dp, the lattice every
+    dynamic-boundary scene starts with, their median distance (1.62 dp) is the one the walls keep
+    in the developed flow (1.45-1.6 dp), while a column at 1.5 dp (median 1.96 dp) flows into the
+    surplus gap after the inflow section and raises a standing cross-wave (1.1-1.3 dp at the
+    walls at 10 mm, 0.1 dp at delta_z = dp; docs/method.md)."""
     buffer_rows: int = 0
     """Rows of the buffer column, set by hand; 0 = chosen automatically (see match_gauge)."""
     match_gauge: bool = True
