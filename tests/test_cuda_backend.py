@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import pickle
+import sys
 from dataclasses import replace
 
 import numba
@@ -42,6 +43,19 @@ TOL = 1e-10
 STATE = ("x", "y", "z", "vx", "vy", "vz", "rho")
 RATES = ("ax", "ay", "az", "drho", "visc_rate")
 XSPH = ("xsph_dvx", "xsph_dvy", "xsph_dvz")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def short_switch_interval():
+    """The simulator runs each CUDA thread of a block as a Python thread and polls them from the
+    launching one, so most of its time is the GIL passed between them: with a 0.1 ms switch
+    interval instead of Python's 5 ms the conduit test below took 27 s of CPU instead of 36 s
+    (docs/performance.md; 50 ms: 93 s). The order the threads run in was never fixed (the
+    simulator leaves it to the OS), so nothing checked here depends on it."""
+    before = sys.getswitchinterval()
+    sys.setswitchinterval(1e-4)
+    yield
+    sys.setswitchinterval(before)
 
 
 def pair(config: RunConfig):
