@@ -193,6 +193,8 @@ def test_cuda_backend_without_numba_cuda_is_a_config_error_before_any_build(no_b
     check_backend(build_simulation_cpu.numerics)  # cpu needs nothing
 
 
+# a Python subprocess: not in the file's unit, which runs beside the numba warm-up (tests/conftest.py)
+@pytest.mark.xdist_group("config_no_cuda")
 def test_cuda_backend_on_a_machine_without_cuda_is_a_config_error_before_any_build(tmp_path):
     """Outside the simulator, on a machine without an NVIDIA driver (this one, CI's), numba-cuda
     installed or not: a ConfigError naming numerics.backend and how to install, and no scene built.

@@ -1,8 +1,9 @@
-"""Fill numba's on-disk cache with the kernels the suite calls, before its workers start.
+"""Fill numba's on-disk cache with the kernels the suite calls, before any test uses one.
 
-Run by tests/conftest.py in the pytest-xdist controller (``python tests/warm_numba_cache.py``),
-so that the kernels compile once in one process and both workers, and the CLI subprocesses
-the tests start, load them: numba's cache is safe to read from several processes, but two
+Started by tests/conftest.py in the pytest-xdist controller (``python tests/warm_numba_cache.py``)
+as the session starts; the workers run the tests that need no kernel beside it, and wait for its
+end before any other. So the kernels compile once in one process and both workers, and the CLI
+subprocesses the tests start, load them: numba's cache is safe to read from several processes, but two
 processes saving two signatures of one kernel at the same moment can both pick the same data
 file name (numba.core.caching.IndexDataCacheFile.save), and one index would then name the other's
 code. A few steps of each kind of scene the tests build cover them, with each combination of the
