@@ -13,7 +13,7 @@ the group's own highest particle + dp/2) and the same as a pressure head in dp (
 rho_h - 1) / g, the linearised Tait equation). Three groups: the buffer's last 3 cm, the
 fluid 0-0.1 m past the inflow section, and 0.15-0.3 m past it.
 
-A second table follows the water along the pipe, in reaches from the buffer's last 5 cm to
+Printed first, a table follows the water along the pipe, in reaches from the buffer's last 5 cm to
 0.35 m past the inflow section, over samples every 0.05 s from t = 0.05 s: the median distance
 of the water within 2.2 dp of the first wall layer from it (the gap the buffer column leaves,
 then the one the walls keep), that water's mean speed towards the wall, and the first wall
@@ -56,6 +56,8 @@ def main(argv=None) -> int:
                        time=TimeConfig(t_end=args.t_end, stop_when_steady=False))
     sim, setup = build_simulation(config)
     fluid, line, radius = config.fluid, setup.facts.centreline, 0.5 * scene.diameter
+    h0 = scene.h0_over_D * scene.diameter
+    head_per_unit = fluid.sound_speed**2 / fluid.gravity / dp  # dp of head per unit of rho / rho_h - 1
     rows = collections.defaultdict(list)
     reaches = collections.defaultdict(list)
 
@@ -67,7 +69,7 @@ def main(argv=None) -> int:
         from_wall = (radius + 0.5 * dp - r) / dp
         past = along - line.s_inflow
         if s.time > 0.01:
-            follow_reaches(s, state, kind, past, eta, zeta, r, from_wall)
+            follow_reaches(state, kind, past, eta, zeta, r, from_wall)
         if s.time < 0.5:
             return
         groups = {"buffer, last 3 cm": (kind == BUFFER) & (past > -0.03),
@@ -82,13 +84,12 @@ def main(argv=None) -> int:
                 if m.any():
                     rows[(name, low, high)].append((m.sum(), deviation[m].mean(), np.median(deviation[m])))
 
-    def follow_reaches(s, state, kind, past, eta, zeta, r, from_wall):
+    def follow_reaches(state, kind, past, eta, zeta, r, from_wall):
         n = len(kind)
-        below = zeta < scene.h0_over_D * scene.diameter - 2 * dp
+        below = zeta < h0 - 2 * dp
         water = ((kind == FLUID) | (kind == BUFFER)) & (from_wall < 2.2) & below
         towards_wall = (state.vy[:n] * eta + state.vz[:n] * (zeta - radius)) / np.maximum(r, 1e-12)
-        head = (config.fluid.sound_speed**2 * (state.rho[:n] / fluid.rho0 - 1.0) / fluid.gravity
-                - (scene.h0_over_D * scene.diameter - zeta)) / dp
+        head = (state.rho[:n] / fluid.rho0 - 1.0) * head_per_unit - (h0 - zeta) / dp
         first_layer = (kind == WALL) & (r - radius < dp) & below
         for low, high in REACHES_M:
             here = (past >= low) & (past < high)
@@ -103,7 +104,6 @@ def main(argv=None) -> int:
         print(f"  {low:+.3f} to {high:+.3f} m: near-wall water {a[:, 0].mean():.2f} dp from the first wall layer, "
               f"{a[:, 1].mean():+.3f} m/s towards it (samples {a[:, 1].min():+.3f} to {a[:, 1].max():+.3f}); "
               f"first wall layer {a[:, 2].mean():+.1f} dp of head above hydrostatic")
-    head_per_unit = fluid.sound_speed**2 / fluid.gravity / dp
     for (name, low, high), values in rows.items():
         a = np.array(values)
         print(f"{name:34s} {low:.1f}-{high:.1f} dp from the wall: {a[:, 0].mean():5.0f} particles, rho/rho_h - 1 "
