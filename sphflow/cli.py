@@ -162,7 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
                             "convergence table and picture")
     check.add_argument("--alpha", type=float, default=0.1, help="dam break: artificial viscosity (default 0.1)")
     check.add_argument("--dims", type=int, default=2, choices=(2, 3), help="hydrostatic tank dimension")
-    check.add_argument("--dp", type=float, default=0.0025, help="inflow_2d: particle spacing [m] (seed: 0.001)")
+    check.add_argument("--dp", type=float, default=0.0025, help="inflow_2d: particle spacing [m] (reference paper: 0.001)")
     check.set_defaults(func=_check)
 
     bench = sub.add_parser("bench", help="fixed 3D benchmark: particle-steps/s, pair interactions/s, bytes/particle")

@@ -2,8 +2,9 @@
 
 Every run is described by a :class:`RunConfig`: the scene (a frozen dataclass defined by
 its scene module), the fluid, the numerics, the simulated time and the output location.
-Defaults follow the reference paper (shared/seed, "the seed"): Tait EOS with gamma = 7 and
-rho0 = 1000 kg/m^3, speed of sound about 30 m/s, Courant number 0.3, Shepard filter every
+Defaults follow the reference paper (Rosić et al., Journal of Hydrodynamics,
+doi:10.1016/S1001-6058(16)60744-8; sphflow.report.figures.REFERENCE_PAPER): Tait EOS with
+gamma = 7 and rho0 = 1000 kg/m^3, speed of sound about 30 m/s, Courant number 0.3, Shepard filter every
 35 steps, h = dp (coef_h = 1), cubic-spline kernel with support 2h.
 
 :func:`validate` rejects bad values before any compute, naming the parameter, its value
@@ -39,37 +40,37 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class FluidConfig:
-    """Weakly compressible water (seed Eq. 5)."""
+    """Weakly compressible water (the paper's Eq. 5)."""
 
     rho0: float = 1000.0
     """Reference density at the free surface [kg/m^3]."""
     gamma: float = 7.0
     """Polytropic exponent of Tait's equation [1]."""
     sound_speed: float = 30.0
-    """Artificial speed of sound c0 at rho0 [m/s]; the seed uses about 30 m/s."""
+    """Artificial speed of sound c0 at rho0 [m/s]; the reference paper uses about 30 m/s."""
     gravity: float = 9.81
     """Magnitude of gravity, acting along -z [m/s^2]."""
 
     @property
     def tait_b(self) -> float:
-        """B = c0^2 rho0 / gamma [Pa] (seed Eq. 5)."""
+        """B = c0^2 rho0 / gamma [Pa] (the paper's Eq. 5)."""
         return self.sound_speed**2 * self.rho0 / self.gamma
 
 
 @dataclass(frozen=True)
 class NumericsConfig:
-    """Discretisation and the numerical method (seed section 1)."""
+    """Discretisation and the numerical method (the paper's section 1)."""
 
     dp: float = 0.0045
-    """Initial particle spacing Delta p0 [m]; the resolution knob (seed: 4.5 mm calibrated)."""
+    """Initial particle spacing Delta p0 [m]; the resolution knob (reference paper: 4.5 mm calibrated)."""
     coef_h: float = 1.0
-    """Smoothing length h = coef_h * dp; kernel support is 2h (seed: h = dp)."""
+    """Smoothing length h = coef_h * dp; kernel support is 2h (reference paper: h = dp)."""
     alpha: float = 0.0
-    """Monaghan artificial-viscosity coefficient (seed Eq. 3); the seed's best is 0."""
+    """Monaghan artificial-viscosity coefficient (the paper's Eq. 3); the reference paper's best is 0."""
     courant: float = 0.3
-    """Courant number of the variable time step (seed: 0.3)."""
+    """Courant number of the variable time step (reference paper: 0.3)."""
     shepard_every: int = 35
-    """Apply the Shepard density filter (seed Eqs. 6-7) every N steps; 0 switches it off."""
+    """Apply the Shepard density filter (the paper's Eqs. 6-7) every N steps; 0 switches it off."""
     wall_density_floor: bool = True
     """Keep wall-particle density >= rho0, as DualSPHysics does, so walls never attract fluid."""
     rho_min_ratio: float = 0.7
@@ -77,7 +78,7 @@ class NumericsConfig:
     rho_max_ratio: float = 1.3
     """Fluid whose density rises above this fraction of rho0 is taken out of the run."""
     xsph_epsilon: float = field(default=0.0, metadata=OMITTED_AT_DEFAULT)
-    """XSPH factor eps in [0, 1] (Monaghan 1989); 0 = off, the seed's text names no XSPH, while
+    """XSPH factor eps in [0, 1] (Monaghan 1989); 0 = off, the reference paper's text names no XSPH, while
     the DualSPHysics it ran used 0.5 by default. Fluid moves with v_i + eps sum_j (m_j / rho_ij)
     (v_j - v_i) W_ij, rho_ij = (rho_i + rho_j)/2, over fluid neighbours j only (not walls or
     buffer particles); the momentum keeps v. Applied to the positions in the predictor and the
@@ -85,8 +86,8 @@ class NumericsConfig:
     tensile_correction: bool = field(default=False, metadata=OMITTED_AT_DEFAULT)
     """Monaghan's (2000) tensile correction: R_ij (W_ij / W(dp))^4 added to the pressure term of
     the momentum equation, R_ij = R_i + R_j, R_i = 0.2 |P_i|/rho_i^2 where P_i < 0 and
-    0.01 P_i/rho_i^2 where P_i > 0, as the DualSPHysics of the seed's time applied it with the
-    cubic spline; false = off (the seed's text does not name it). Keeps fluid under tension
+    0.01 P_i/rho_i^2 where P_i > 0, as the DualSPHysics of the reference paper's time applied it with the
+    cubic spline; false = off (the reference paper's text does not name it). Keeps fluid under tension
     from clumping into pairs (sphflow.sph.equations)."""
     backend: str = field(default="cpu", metadata=PROVENANCE_ONLY)
     """Where the time steps run: "cpu" (numba on the CPU cores) or "cuda" (one NVIDIA GPU through

@@ -3,7 +3,7 @@
     [pipeline]
     name = "quick"
     studies = ["studies/quick.toml"]      # relative to the project folder (the file's parent's parent)
-    inflow_check_dp = 0.001               # optional: also run the seed's 2D inflow test
+    inflow_check_dp = 0.001               # optional: also run the reference paper's 2D inflow test
 
 A pipeline named without ``.toml`` is ``pipelines/NAME.toml`` of the project folder (the
 current folder, or ``--root``; sphflow.project). Each study is swept with the same code as

@@ -55,3 +55,17 @@ def test_every_linked_file_exists_and_the_pictures_are_small():
     for link in pictures:
         data = (ROOT / link).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) < 500_000, link
+
+
+def test_the_code_and_the_study_files_never_send_a_user_to_shared_nor_call_the_paper_the_seed():
+    """What a user reads besides the README: docstrings, help texts, the study and pipeline files
+    (their titles and descriptions reach the reports). "seed" as a random seed stays allowed."""
+    files = [*(ROOT / "sphflow").rglob("*.py"), *(ROOT / "studies").rglob("*.toml"),
+             *(ROOT / "pipelines").rglob("*.py"), *(ROOT / "pipelines").rglob("*.toml")]
+    assert len(files) > 50, "the package and study files not found"
+    paper_called_seed = re.compile(r"\b(the|a) seed\b|\bseed(?:'s)? (?:Eqs?|Figs?|Tables?|sections?)\b|\(seed[:)]",
+                                   re.IGNORECASE)
+    for path in files:
+        text = path.read_text(encoding="utf-8")
+        assert "shared/" not in text, path
+        assert not paper_called_seed.search(text), (path, paper_called_seed.search(text).group(0))

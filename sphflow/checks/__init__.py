@@ -2,7 +2,7 @@
 
 - ``dam_break``: the Koshizuka & Oka (1996) dam break against DualSPHysics 5.0 and the experiment;
 - ``hydrostatic``: a settled tank against rho0 g (H - z);
-- ``inflow_2d``: the seed's 2D inflow test (Fig. 5) on its three fixed channels;
+- ``inflow_2d``: the reference paper's 2D inflow test (Fig. 5) on its three fixed channels;
 - ``bench``: the fixed 3D benchmark (``sphflow bench``).
 
 Each check runs a scene against a reference it cannot be tuned to and returns the comparison as

@@ -128,7 +128,7 @@ def run_dam_break(divisions: int = 20, alpha: float = 0.1, t_max: float = 3.1) -
     Monaghan artificial viscosity alpha (0.1 there) on fluid-fluid and fluid-wall pairs, no
     density diffusion or shifting, and no Shepard filter (DualSPHysics 5 has none; sphflow's
     default filters every 35 steps, so it is switched off here). What sphflow cannot match: its
-    time integration is the seed's predictor-corrector (the peer's is symplectic), and its walls
+    time integration is the reference paper's predictor-corrector (the peer's is symplectic), and its walls
     are two layers of particles on a cell-centred lattice (scenes.base.wall_layers; the peer has
     one layer of dynamic boundary particles from GenCase's boxfill).
 

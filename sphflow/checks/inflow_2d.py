@@ -1,4 +1,4 @@
-"""The seed's 2D inflow test (section 1, Fig. 5): ``sphflow check inflow_2d``, tests/test_inflow_2d.py.
+"""The reference paper's 2D inflow test (section 1, Fig. 5): ``sphflow check inflow_2d``, tests/test_inflow_2d.py.
 
 Three channels, delta_z = 1, 1.5 and 2 dp, each run and measured as a study's inflow run is
 (sphflow.run.inflow_2d: bouncing, depths, the gap kept to the wall). The check saves the
@@ -20,7 +20,7 @@ from ..report.figures import new_figure, save_figure
 from ..run.inflow_2d import BOUNCE_SPEED_SHARE, InflowResult, simulate_inflow
 from ..scenes.channel_2d import Channel2D
 
-#: delta_z / dp of the test's three channels (the seed's Fig. 5 a1-a3).
+#: delta_z / dp of the test's three channels (the reference paper's Fig. 5 a1-a3).
 OFFSETS_DP = (1.0, 1.5, 2.0)
 CHANNEL_LENGTH = 0.3  # m
 T_END = 0.25  # s
@@ -86,7 +86,7 @@ def check(out: Path, dp: float) -> None:
     check_fits(dp)
     results = [run_inflow_2d(offset, dp=dp) for offset in OFFSETS_DP]
     paths = plot_inflow(results, out) + [p for r in results for p in save_snapshots(r, out)]
-    print(f"2D inflow test (seed Fig. 5), dp = {dp} m, column 0.05 m at 2 m/s:")
+    print(f"2D inflow test (the paper's Fig. 5), dp = {dp} m, column 0.05 m at 2 m/s:")
     for r in results:
         depths = ", ".join(f"{d:.4f}" for d in r.mean_depths)
         print(f"  delta_z = {r.offset_dp:g} dp: {r.mean_bouncing:6.1f} particles bouncing (v_z > "

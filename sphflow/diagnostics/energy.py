@@ -5,7 +5,7 @@ For the Tait EOS the elastic (compression) energy per unit mass is
     e(rho) = int_{rho0}^{rho} P / rho'^2 drho'
            = B [ (rho^(gamma-1) - rho0^(gamma-1)) / ((gamma - 1) rho0^gamma) + 1/rho - 1/rho0 ],
 
-which is >= 0 with its minimum 0 at rho0. The semi-discrete SPH equations of seed Eq. 2 with
+which is >= 0 with its minimum 0 at rho0. The semi-discrete SPH equations of the paper's Eq. 2 with
 dynamic boundary particles conserve the sum of fluid kinetic, fluid potential and (fluid +
 wall) elastic energy; artificial viscosity with alpha > 0 can only remove energy.
 """

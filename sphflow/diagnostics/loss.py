@@ -1,11 +1,11 @@
-"""Bend loss coefficient (seed Eq. 11) and the surface-profile error CV(RMSE) (seed Eq. 13).
+"""Bend loss coefficient (the paper's Eq. 11) and the surface-profile error CV(RMSE) (the paper's Eq. 13).
 
 xi = (H_u - H_d) / (V_0^2 / 2g), with H the flux-weighted Bernoulli head of a section for a
 barotropic fluid, z + (1/g) int dp/rho + V^2/2g (see diagnostics.sections), time-averaged over
 the steady window, u the gauge section and d a section downstream of the bend; V_0 = Q/A(h0).
 
 CV(RMSE) = sqrt( sum_i (z_i,SPH - z_i,m)^2 / N ) / ( sum_i z_i,m / N ) over the reference
-points (the seed uses N = 8 sections along the inner wall of the bend). The reference is a CSV
+points (the reference paper uses N = 8 sections along the inner wall of the bend). The reference is a CSV
 with columns ``theta_deg,z_m`` (bend sections) or ``s_m,z_m`` (positions along the
 centreline, for points outside the bend), either measured data or another run's profile.
 """
@@ -20,7 +20,7 @@ import pandas as pd
 
 
 def bend_loss(head_up: float, head_down: float, mean_velocity: float, gravity: float) -> float:
-    """xi of seed Eq. 11 from two time-averaged heads [m]; NaN when either is missing."""
+    """xi of the paper's Eq. 11 from two time-averaged heads [m]; NaN when either is missing."""
     if not (math.isfinite(head_up) and math.isfinite(head_down)) or mean_velocity <= 0:
         return math.nan
     return (head_up - head_down) / (mean_velocity**2 / (2.0 * gravity))
@@ -58,7 +58,7 @@ def read_reference_profile(path) -> tuple[str, np.ndarray, np.ndarray]:
 
 
 def cv_rmse(simulated: np.ndarray, measured: np.ndarray) -> float:
-    """Seed Eq. 13; NaN if a point is missing on either side, the shapes differ or the mean is 0."""
+    """The paper's Eq. 13; NaN if a point is missing on either side, the shapes differ or the mean is 0."""
     simulated = np.asarray(simulated, dtype=np.float64)
     measured = np.asarray(measured, dtype=np.float64)
     if simulated.shape != measured.shape or len(measured) == 0:
@@ -95,7 +95,7 @@ def profile_at(axis: str, positions: np.ndarray, theta_deg: np.ndarray, s: np.nd
 
 def profile_cv_rmse(axis: str, positions: np.ndarray, z_ref: np.ndarray, theta_deg: np.ndarray, s: np.ndarray,
                     inner_elevation: np.ndarray) -> tuple[float, str]:
-    """(CV(RMSE), reason): seed Eq. 13 at the reference points, the run's profile read there.
+    """(CV(RMSE), reason): the paper's Eq. 13 at the reference points, the run's profile read there.
 
     The reason is empty when the value is finite and says why it is NaN otherwise.
     """

@@ -30,7 +30,7 @@ the smallest that always holds particles of a resolved flow:
 - Discharge Q = (1/ds) sum_j w_j V_j u_j and flux-weighted energy head
   H = sum_j w_j V_j u_j H_j / sum_j w_j V_j u_j, with u_j the velocity along the centreline,
   V_j = m_j/rho_j, and w_j = R/(R - eta_j) in the bend (a particle's share of the section).
-  H_j = z_j + (1/g) int dp/rho + |v_j|^2/(2 g) is Bernoulli's head for a barotropic fluid (seed
+  H_j = z_j + (1/g) int dp/rho + |v_j|^2/(2 g) is Bernoulli's head for a barotropic fluid (the paper's
   Eq. 11); for Tait's law int_{rho0}^{rho} dp/rho = B gamma/((gamma-1) rho0) ((rho/rho0)^(gamma-1) - 1).
   The specific energy stored per section is H - z_invert(s_k).
 """

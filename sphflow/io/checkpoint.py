@@ -1,6 +1,6 @@
 """Restart files: a run killed part-way resumes from its last checkpoint instead of t = 0.
 
-A run at the seed's spacing takes hours on a workstation, and a batch job has a wall-time
+A run at the reference paper's spacing takes hours on a workstation, and a batch job has a wall-time
 limit; a power cut, a Ctrl-C, a killed dask worker or a job that hits its limit would
 otherwise lose all of it. Every ``every_s`` seconds of wall time the runner writes the whole
 run as it stands at the end of a time step: the simulation (particles, cell grid, counters,

@@ -1,4 +1,4 @@
-"""Run files of the seed's 2D inflow test (``run_kind = "inflow_2d"``, seed section 1, Fig. 5).
+"""Run files of the reference paper's 2D inflow test (``run_kind = "inflow_2d"``, the paper's section 1, Fig. 5).
 
 A channel_2d run is no conduit run: it has no sections, no flow class and no beta. What it
 measured (sphflow.run.inflow_2d) goes into its own layout, beside the conduit schema

@@ -41,7 +41,7 @@ SIDES = ("inner", "outer")
 #: Variables a file must hold to count as complete.
 REQUIRED_VARIABLES = ("time", "surface_elevation", "flow_class", "beta", "xi")
 #: What a run measured, stored as the ``run_kind`` attribute: a conduit run (this module's
-#: schema; a file without the attribute is one) or the seed's 2D inflow test
+#: schema; a file without the attribute is one) or the reference paper's 2D inflow test
 #: (sphflow.io.inflow_runfile). Each kind has its own variables to be complete.
 CONDUIT, INFLOW_2D = "conduit", "inflow_2d"
 REQUIRED_BY_KIND = {CONDUIT: REQUIRED_VARIABLES,
@@ -86,8 +86,8 @@ RESULTS: dict[str, tuple[str, str]] = {
     "beta_crown": ("degree", "first bend angle where the outer-wall elevation reaches the crown (NaN if never)"),
     "beta_invert": ("degree", "first bend angle at or after beta_crown where the wetted perimeter closes: the "
                               "wave that crossed the crown reaches the invert on the inner side (NaN if never)"),
-    "xi": ("1", "bend loss coefficient (seed Eq. 11)"),
-    "cv_rmse": ("1", "CV(RMSE) of the surface profile against the reference (seed Eq. 13)"),
+    "xi": ("1", "bend loss coefficient (the paper's Eq. 11)"),
+    "cv_rmse": ("1", "CV(RMSE) of the surface profile against the reference (the paper's Eq. 13)"),
     "steady_from": ("s", "start of the steady window (NaN if never steady)"),
     "gauge_depth_mean": ("m", "achieved gauge depth (steady-window mean)"),
     "discharge_mean": ("m3 s-1", "achieved inflow discharge (steady-window mean)"),

@@ -1,6 +1,6 @@
 """The log of one run: what a user follows with ``tail -f`` while a long run is under way.
 
-A run of the seed's spacing takes an hour or more, and in a sweep its only trace before the
+A run of the reference paper's spacing takes an hour or more, and in a sweep its only trace before the
 netCDF file is this log (``results/<study>/logs/<run_id>.log``). It is appended line by line,
 each line stamped with the UTC time and flushed at once, so that a run killed mid-way leaves
 its story up to the kill:

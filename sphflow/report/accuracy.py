@@ -46,7 +46,7 @@ from .profiles import bend_profile, read_reference_profile, reference_profile_pa
 def cv_rmse_against(theta: np.ndarray, z: np.ndarray, ref_theta: np.ndarray, ref_z: np.ndarray):
     """(CV(RMSE), reason) of a run's inner-wall profile (theta, z) against a reference one.
 
-    Seed Eq. 13 at the reference's valid points, the run read there by the runner's own
+    The paper's Eq. 13 at the reference's valid points, the run read there by the runner's own
     :func:`sphflow.diagnostics.loss.profile_cv_rmse`, so a run file and a report agree.
     """
     if theta.size == 0:

@@ -1,6 +1,6 @@
 """Stability map: which numerical settings ran stable, which failed, and why.
 
-The seed notes that with α = 0 the Shepard filter is needed for a stable run (sec. 4) and
+The reference paper notes that with α = 0 the Shepard filter is needed for a stable run (sec. 4) and
 picks Courant 0.3, c0 ≈ 30 m/s and δz = 2Δp0 (secs 1, 3). This module lays every run of
 every study out over the spacing and those five settings, read from the run's ``parameters``
 JSON: ``numerics.dp``, ``numerics.alpha``, ``numerics.shepard_every``, ``numerics.courant``,
@@ -146,7 +146,7 @@ def stability_figure(runs: pd.DataFrame, folder: Path, base: dict | None = None)
     """One horizontal bar per numerical setting, split by outcome (runs stable / unstable / failed).
 
     Settings are named by what differs from the most common one (the baseline, spelled out in
-    the caption), which reads well for the seed-style "one safeguard at a time" studies and for
+    the caption), which reads well for the paper's "one safeguard at a time" studies and for
     grids alike. Outcomes differ in colour and hatching, so the chart survives grey-scale print.
     """
     combos = combinations(runs)

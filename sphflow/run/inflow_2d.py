@@ -1,4 +1,4 @@
-"""The 2D inflow run kind: the seed's inflow test (section 1, Fig. 5) run as a study's run.
+"""The 2D inflow run kind: the reference paper's inflow test (section 1, Fig. 5) run as a study's run.
 
 How delta_z changes bouncing at the inflow. A buffer column (0.05 m deep, 2 m/s) enters over
 a bottom of dynamic boundary particles at delta_z = buffer_offset_dp * dp above the first wall
@@ -7,9 +7,9 @@ the channel (t >= ``settle_time``):
 
 - bouncing: the mean number of fluid particles moving upward faster than BOUNCE_SPEED_SHARE of
   the inflow velocity. Steady flow over a flat bed has no upward motion, so these are particles
-  thrown off the wall (the seed's Fig. 5 a1-a3);
+  thrown off the wall (the reference paper's Fig. 5 a1-a3);
 - the depth at 1/4, 1/2 and 3/4 of the channel (colour function, as the conduit gauge);
-- the smallest distance from fluid to the first wall layer, in dp (the seed reports the fluid
+- the smallest distance from fluid to the first wall layer, in dp (the reference paper reports the fluid
   kept about 2 dp away from the boundary particles in every case).
 
 :func:`simulate_inflow` runs a channel_2d configuration and measures it; :func:`run_inflow_one`
@@ -71,7 +71,7 @@ class InflowResult:
     failure: str = ""
     """Why the run stopped early on a numerical failure ('' when it reached t_end)."""
     early_snapshot: dict = field(default_factory=dict)
-    """The particles when the front is half-way down the channel (seed Fig. 5 a1-a3), same keys
+    """The particles when the front is half-way down the channel (the paper's Fig. 5 a1-a3), same keys
     as ``snapshot`` (which is the end, Fig. 5 b1-b3); empty if the run stopped before."""
 
     def settled(self) -> np.ndarray:

@@ -1,7 +1,7 @@
 """The run kinds, and the one lookup from a configuration to the kind that runs it.
 
 A run kind is what sphflow does with a scene that has a run file: a conduit run (pipe bend,
-straight pipe: the probes, the flow class, the wave angles) or the seed's 2D inflow test
+straight pipe: the probes, the flow class, the wave angles) or the reference paper's 2D inflow test
 (channel_2d: bouncing at the inflow). Everything that differs between the kinds on the way
 from a configuration to a printed answer is a field of :class:`RunKind`, so that ``sphflow
 run``, a study's checks and :func:`run_one` ask the kind instead of testing the scene. A new

@@ -1,8 +1,8 @@
-"""The seed's 2D inflow test (seed section 1, Fig. 5): a buffer column over a bottom wall.
+"""The reference paper's 2D inflow test (the paper's section 1, Fig. 5): a buffer column over a bottom wall.
 
 A water column of depth ``column_depth`` moves at ``velocity`` through the inflow section
 x = 0 onto a horizontal bottom of dynamic boundary particles and leaves at x = ``length``.
-The column sits delta_z = ``buffer_offset_dp`` dp above the first wall layer; the seed compares
+The column sits delta_z = ``buffer_offset_dp`` dp above the first wall layer; the reference paper compares
 delta_z = dp, 1.5 dp and 2 dp at dp = 1 mm, 2 m/s and 0.05 m, and finds fluid bouncing off the
 wall at the inflow for delta_z = dp and none for 2 dp.
 """
@@ -48,15 +48,15 @@ class Channel2D:
     length: float = 0.4
     """Channel length from the inflow to the outflow section [m]."""
     column_depth: float = 0.05
-    """Depth of the buffer water column [m] (seed: 0.05 m)."""
+    """Depth of the buffer water column [m] (reference paper: 0.05 m)."""
     velocity: float = 2.0
-    """Prescribed buffer velocity [m/s] (seed: 2 m/s)."""
+    """Prescribed buffer velocity [m/s] (reference paper: 2 m/s)."""
     buffer_offset_dp: float = 2.0
-    """delta_z / dp: gap between the first wall layer and the column (seed compares 1, 1.5, 2)."""
+    """delta_z / dp: gap between the first wall layer and the column (the reference paper compares 1, 1.5, 2)."""
     inflow_mode: str = "recycle"
     """'recycle' or 'preload' (see sphflow.sph.open_boundaries)."""
     prefill: bool = False
-    """Start with the channel filled at the column depth (the seed starts empty)."""
+    """Start with the channel filled at the column depth (the reference paper starts empty)."""
 
     def validate(self, config: RunConfig) -> None:
         dp = config.numerics.dp
@@ -79,7 +79,7 @@ class Channel2D:
         return 1.2 * self.length / self.velocity
 
     def early_time(self) -> float:
-        """When the front is half-way down the channel [s]: the early picture of seed Fig. 5."""
+        """When the front is half-way down the channel [s]: the early picture of the paper's Fig. 5."""
         return 0.5 * self.length / self.velocity
 
     def max_flow_speed(self, config: RunConfig) -> float:

@@ -76,7 +76,7 @@ class ConduitInflow:
     match_gauge: bool = True
     """With buffer_rows = 0 and inflow_mode = 'recycle': adjust the column during spin-up until the
     measured gauge depth is h0 (otherwise the column moves at the uniform-flow velocity V0, the
-    seed's choice, and the gauge depth is only recorded)."""
+    reference paper's choice, and the gauge depth is only recorded)."""
     gauge_tolerance: float = 0.02
     """Relative tolerance of the gauge-depth match, |h_gauge / h0 - 1|."""
     gauge_corrections: int = 3
@@ -84,7 +84,7 @@ class ConduitInflow:
     inflow_mode: str = "recycle"
     """'recycle' (short column refilled with outflow particles) or 'preload' (column V t_end long)."""
     prefill: bool = True
-    """Start with the upstream reach filled with the uniform-flow state (the seed starts empty)."""
+    """Start with the upstream reach filled with the uniform-flow state (the reference paper starts empty)."""
     prefill_extent: str = field(default="upstream", metadata=OMITTED_AT_DEFAULT)
     """With prefill: 'upstream' fills the reach from the inflow to the bend start; 'conduit'
     carries the same state (depth h0, speed Q / (n dp^2) along the local axis, hydrostatic

@@ -1,6 +1,6 @@
 """The buffer column of a conduit scene, and matching the depth at the gauge to h0 by measurement.
 
-The seed chose the buffer depth h_b by trial and error so that the depth measured at the
+The reference paper chose the buffer depth h_b by trial and error so that the depth measured at the
 gauging section equals h0 (issue 3, item 6). Here a controller does it during spin-up.
 
 The knob. With the discharge Q prescribed, a column is fixed by the number n of particles in
@@ -11,7 +11,7 @@ symmetric pairs (:func:`spread_over_row`), so n moves in steps of 2 particles (a
 at dp = 7.5 mm) rather than a whole row (8% of h0 there). ``top`` is the column's free surface: the top of its highest full row of cells
 plus the partial row's share of a row.
 
-The first guess (no measurement yet) is the seed's: the column moves at the uniform-flow
+The first guess (no measurement yet) is the reference paper's: the column moves at the uniform-flow
 velocity V0, i.e. it holds as many particles per slice as the uniform flow at h0 does on the
 same lattice (the supercritical column nearest to that). Matching the column's specific energy
 to the uniform flow's instead (Bernoulli across a frictionless transition) was tried first and

@@ -1,8 +1,8 @@
-"""The pipe bend of the seed's experiment (Kolarevic et al.; seed sections 2-3).
+"""The pipe bend of the reference paper's experiment (Kolarevic et al.; the paper's sections 2-3).
 
 A circular conduit of diameter D: a straight reach L_up, a circular arc of radius R through
 the deflection angle Theta, a straight reach L_down; horizontal unless ``bottom_slope`` is set.
-Supercritical flow enters through the seed's buffer zone at the upstream end and leaves at the
+Supercritical flow enters through the reference paper's buffer zone at the upstream end and leaves at the
 downstream end. Defaults are the experiment's: D = 0.15 m, D/R = 1/3, Theta = 45 deg,
 L_up = 2 m, L_down = 1.5 m, and the calibration inflow Q = 22.4 l/s at h0 = 0.09 m
 (h0/D = 0.6, Fr0 = 2.28). The scene files in studies/scenes/ shorten the reaches to what the
@@ -41,7 +41,7 @@ class PipeBend(ConduitInflow):
     name: ClassVar[str] = "pipe_bend"
     dims: ClassVar[int] = 3
     bend_radius: float = 0.45
-    """Radius R of the bend centreline [m] (seed: D/R = 1/3)."""
+    """Radius R of the bend centreline [m] (reference paper: D/R = 1/3)."""
     deflection_deg: float = 45.0
     """Deflection angle Theta of the bend [degree], in (0, 180]."""
     upstream_length: float = 2.0

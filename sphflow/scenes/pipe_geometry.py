@@ -1,6 +1,6 @@
 """Geometry of a circular conduit along a straight-arc-straight centreline.
 
-Conventions (shared/DESIGN.md §3): the upstream reach lies along +x with its invert at z = 0
+Conventions: the upstream reach lies along +x with its invert at z = 0
 at the inflow section; the bend turns towards +y in the horizontal plane about the centre
 (0, R); s is the arc length along the centreline from the bend start (negative upstream).
 A cross-section point is (eta, zeta): eta the horizontal offset from the centreline, positive
@@ -140,7 +140,7 @@ def water_column(diameter: float, dp: float, depth: float, offset: float) -> np.
     """Cross-section lattice (eta, zeta) of a water column of top ``depth`` in the pipe.
 
     ``offset`` is the distance from the first wall layer (radius D/2 + dp/2) to the column: dp
-    is the ordinary lattice (fluid and wall dp apart), 2 dp the seed's buffer default. Rows sit
+    is the ordinary lattice (fluid and wall dp apart), 2 dp the reference paper's buffer default. Rows sit
     at zeta = offset - dp/2 + j dp and the top row's upper half-cell stays below ``depth``.
     """
     reach = 0.5 * diameter + 0.5 * dp - offset  # largest distance from the pipe axis

@@ -786,7 +786,7 @@ class CudaSimulation(Simulation):
             d["x"], d["y"], d["z"], d["vx"], d["vy"], d["vz"], d["rho"], d["mass"])
 
     def apply_shepard_filter(self) -> None:
-        """Shepard-filtered fluid densities (seed Eqs. 6-7), on the device."""
+        """Shepard-filtered fluid densities (the paper's Eqs. 6-7), on the device."""
         self._ensure_device()
         self._device_newer = True
         d, g = self._d, self.grid

@@ -1,4 +1,4 @@
-"""Tait equation of state, seed Eq. 5: P = B ((rho/rho0)^gamma - 1), B = c0^2 rho0 / gamma.
+"""Tait equation of state, the paper's Eq. 5: P = B ((rho/rho0)^gamma - 1), B = c0^2 rho0 / gamma.
 
 The pair loops need P/rho^2 and the local speed of sound c = sqrt(dP/drho) =
 c0 (rho/rho0)^((gamma-1)/2), so both are evaluated once per particle per force evaluation.
@@ -12,7 +12,7 @@ from numba import njit, prange
 
 @njit(cache=True, inline="always")
 def tait_pressure(rho, rho0, tait_b, gamma):
-    """P(rho) of seed Eq. 5 [Pa]."""
+    """P(rho) of the paper's Eq. 5 [Pa]."""
     return tait_b * ((rho / rho0) ** gamma - 1.0)
 
 
@@ -24,7 +24,7 @@ def tait_sound_speed(rho, rho0, c0, gamma):
 
 @njit(cache=True, inline="always")
 def tait_terms_gamma7(rho_i, rho0, tait_b, c0):
-    """(P/rho^2, c) at density rho_i for gamma = 7, the seed's: integer powers by multiplication,
+    """(P/rho^2, c) at density rho_i for gamma = 7, the reference paper's: integer powers by multiplication,
     several times faster than pow."""
     ratio = rho_i / rho0
     ratio3 = ratio * ratio * ratio

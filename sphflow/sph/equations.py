@@ -1,16 +1,16 @@
-"""The SPH equations of seed section 1, as gather loops over the sorted cell list.
+"""The SPH equations of the paper's section 1, as gather loops over the sorted cell list.
 
 For each destination particle i, the sum runs over sources j within 2h:
 
-continuity (seed Eq. 2a)   D rho_i / Dt = sum_j m_j v_ij . grad_i W_ij
-momentum   (seed Eq. 2b)   D v_i / Dt   = - sum_j m_j (P_j/rho_j^2 + P_i/rho_i^2 + Pi_ij) grad_i W_ij + g
+continuity (the paper's Eq. 2a)   D rho_i / Dt = sum_j m_j v_ij . grad_i W_ij
+momentum   (the paper's Eq. 2b)   D v_i / Dt   = - sum_j m_j (P_j/rho_j^2 + P_i/rho_i^2 + Pi_ij) grad_i W_ij + g
 artificial viscosity (Eq. 3, Monaghan 1992)
                            Pi_ij = - alpha c_ij mu_ij / rho_ij  if v_ij . r_ij < 0, else 0,
                            mu_ij = h v_ij . r_ij / (r_ij^2 + 0.01 h^2),
                            c_ij = (c_i + c_j)/2, rho_ij = (rho_i + rho_j)/2,
 
 with v_ij = v_i - v_j and r_ij = r_i - r_j. Two options of NumericsConfig, both off by default
-(the seed's text names neither; the DualSPHysics it ran had both on):
+(the reference paper's text names neither; the DualSPHysics it ran had both on):
 
 tensile correction (Monaghan 2000), ``tensile_correction``: the pressure term becomes
                            P_j/rho_j^2 + P_i/rho_i^2 + R_ij f_ij^4,  f_ij = W_ij / W(dp),
@@ -34,7 +34,7 @@ over one contiguous block. Coordinates, velocities, rates, cell counts and the g
 These gather loops are the reference form; the time step uses the symmetric pair loop of
 pair_loop by default, which evaluates each pair once and is tested against them.
 
-Shepard filter (seed Eqs. 6-7): rho_i = sum_j m_j W_ij / sum_j (m_j/rho_j) W_ij, self included.
+Shepard filter (the paper's Eqs. 6-7): rho_i = sum_j m_j W_ij / sum_j (m_j/rho_j) W_ij, self included.
 """
 
 from __future__ import annotations
@@ -46,13 +46,13 @@ from numba import njit, prange
 from .kernels import grad_factor, kernel_value
 from .state import FLUID, GONE
 
-#: eta^2 = 0.01 h^2 keeps mu_ij finite when two particles nearly coincide (seed Eq. 3).
+#: eta^2 = 0.01 h^2 keeps mu_ij finite when two particles nearly coincide (the paper's Eq. 3).
 ETA2_COEF = 0.01
 
 #: Tensile correction (Monaghan 2000, "SPH without a tensile instability", J. Comput. Phys.
 #: 159): R_i = eps |P_i|/rho_i^2 with eps = 0.2 where P_i < 0 (his value for the cubic spline
 #: with n = 4), and a small 0.01 P_i/rho_i^2 where P_i > 0; these are also the factors the
-#: DualSPHysics of the seed's time coded (JSphCpu::PreInteraction_Forces, v2.0: Tensil =
+#: DualSPHysics of the reference paper's time coded (JSphCpu::PreInteraction_Forces, v2.0: Tensil =
 #: P/rho^2 * (P > 0 ? 0.01 : -0.2)), with R_ij = R_i + R_j and f_ij^4 in every pair that takes
 #: the pressure term, walls included.
 TENSILE_EPS_NEGATIVE = 0.2
@@ -67,7 +67,7 @@ TENSILE_EPS_POSITIVE = 0.01
 
 @njit(cache=True, inline="always")
 def monaghan_viscosity(alpha, c_i, c_j, rho_i, rho_j, mu):
-    """Pi_ij of seed Eq. 3: -alpha c_ij mu_ij / rho_ij for approaching pairs (mu_ij < 0), else 0.
+    """Pi_ij of the paper's Eq. 3: -alpha c_ij mu_ij / rho_ij for approaching pairs (mu_ij < 0), else 0.
 
     c_ij and rho_ij are the means of i and j; their factors 1/2 cancel.
     """
@@ -227,7 +227,7 @@ def fluid_rates(
     cell, cell_start, near_walls, ncx, ncy, ncz, reach, h, sigma, alpha, g_x, g_y, g_z,
     ax, ay, az, drho, visc_rate, inv_w_dp, xsph_eps, xsph_dvx, xsph_dvy, xsph_dvz,
 ):
-    """Continuity, momentum and artificial viscosity (seed Eqs. 2-3) for fluid i in first..last-1.
+    """Continuity, momentum and artificial viscosity (the paper's Eqs. 2-3) for fluid i in first..last-1.
 
     Sources are moving particles (fluid, buffer) and walls. Buffer particles in the range get
     zero rates: their motion is prescribed. Returns the number of i-j evaluations within the
@@ -237,7 +237,7 @@ def fluid_rates(
     artificial pressure R_ij f_ij^4 to the pressure term of every pair; with xsph_dv* arrays,
     they receive v_hat_i - v_i of XSPH with factor ``xsph_eps`` for fluid i (zero for buffer
     particles in the range). XSPH sums over fluid j only: walls and buffer particles are no
-    fluid state to smooth towards. (The DualSPHysics of the seed's time summed it over every
+    fluid state to smooth towards. (The DualSPHysics of the reference paper's time summed it over every
     pair of its force loop, so dynamic boundary particles, at rest, pulled a fluid particle's
     displacement towards zero next to a wall; here they do not.) An option left out is None,
     and numba compiles the function without its code (it prunes ``if arg is not None``
@@ -284,7 +284,7 @@ def wall_particle(i, x, y, z, vx, vy, vz, mass, cell, cell_start, ncx, ncy, ncz,
 def wall_continuity(
     first, last, x, y, z, vx, vy, vz, mass, cell, cell_start, ncx, ncy, ncz, reach, h, sigma, drho,
 ):
-    """Continuity (seed Eq. 2a) for dynamic boundary particles first..last-1.
+    """Continuity (the paper's Eq. 2a) for dynamic boundary particles first..last-1.
 
     Walls are at rest, so only moving sources (fluid, buffer) contribute. Returns the number of
     i-j evaluations within the support.
@@ -331,7 +331,7 @@ def shepard_particle(i, x, y, z, rho, mass, kind, cell, cell_start, ncx, ncy, nc
 def shepard_density(
     n_active, x, y, z, rho, mass, kind, cell, cell_start, ncx, ncy, ncz, reach, h, sigma, rho_new
 ):
-    """Shepard-filtered density (seed Eqs. 6-7) of fluid particles into rho_new.
+    """Shepard-filtered density (the paper's Eqs. 6-7) of fluid particles into rho_new.
 
     Sources are fluid and buffer particles. Walls are left out because their density is not
     a fluid state (it rises to repel); mixing it in would pull near-wall fluid towards it.

@@ -1,4 +1,4 @@
-"""Three-stage predictor-corrector time integration (seed Eqs. 8-10) and the time step.
+"""Three-stage predictor-corrector time integration (the paper's Eqs. 8-10) and the time step.
 
 With F = Dv/Dt and D = Drho/Dt:
 
@@ -93,7 +93,7 @@ def time_step(n, kind, ax, ay, az, sound, visc_rate, h, courant):
 @njit(cache=True, inline="always")
 def predict_particle(i, kind, half_dt, x, y, z, vx, vy, vz, rho, x_n, y_n, z_n, vx_n, vy_n, vz_n, rho_n,
                      ax, ay, az, drho, rho_floor, xsph_dvx, xsph_dvy, xsph_dvz):
-    """Seed Eq. 8 for particle i (see :func:`predictor`)."""
+    """The paper's Eq. 8 for particle i (see :func:`predictor`)."""
     k = kind[i]
     if k == FLUID:
         vx[i] = vx_n[i] + half_dt * ax[i]
@@ -119,7 +119,7 @@ def predict_particle(i, kind, half_dt, x, y, z, vx, vy, vz, rho, x_n, y_n, z_n, 
 @njit(parallel=True, cache=True)
 def predictor(n, kind, half_dt, x, y, z, vx, vy, vz, rho, x_n, y_n, z_n, vx_n, vy_n, vz_n, rho_n,
               ax, ay, az, drho, rho_floor, xsph_dvx, xsph_dvy, xsph_dvz):
-    """Seed Eq. 8; walls keep density >= rho_floor (0 disables the floor).
+    """The paper's Eq. 8; walls keep density >= rho_floor (0 disables the floor).
 
     With XSPH, fluid moves with v^n + xsph_dv* (the correction at t^n). Without it the xsph
     arguments are None and numba compiles the update without that branch.
@@ -132,7 +132,7 @@ def predictor(n, kind, half_dt, x, y, z, vx, vy, vz, rho, x_n, y_n, z_n, vx_n, v
 @njit(cache=True, inline="always")
 def correct_particle(i, kind, half_dt, x, y, z, vx, vy, vz, rho, x_n, y_n, z_n, vx_n, vy_n, vz_n,
                      rho_n, ax, ay, az, drho, rho_floor, xsph_dvx, xsph_dvy, xsph_dvz):
-    """Seed Eqs. 9 and 10 for particle i (see :func:`corrector_and_final`)."""
+    """The paper's Eqs. 9 and 10 for particle i (see :func:`corrector_and_final`)."""
     k = kind[i]
     if k == FLUID:
         vx_half = vx_n[i] + half_dt * ax[i]
@@ -166,7 +166,7 @@ def correct_particle(i, kind, half_dt, x, y, z, vx, vy, vz, rho, x_n, y_n, z_n, 
 @njit(parallel=True, cache=True)
 def corrector_and_final(n, kind, half_dt, x, y, z, vx, vy, vz, rho, x_n, y_n, z_n, vx_n, vy_n, vz_n,
                         rho_n, ax, ay, az, drho, rho_floor, xsph_dvx, xsph_dvy, xsph_dvz):
-    """Seed Eqs. 9 and 10; on entry v holds v^p, and the rates are those at the predicted state.
+    """The paper's Eqs. 9 and 10; on entry v holds v^p, and the rates are those at the predicted state.
 
     With XSPH (xsph_dv* not None), fluid moves with v^p + xsph_dv* (the correction at the
     predicted state); the final stage extrapolates that corrected half-step position (module

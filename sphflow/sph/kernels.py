@@ -1,4 +1,4 @@
-"""Cubic-spline smoothing kernel, seed Eq. 4 (Monaghan & Lattanzio 1985).
+"""Cubic-spline smoothing kernel, the paper's Eq. 4 (Monaghan & Lattanzio 1985).
 
 With q = r/h and support 2h:
 
@@ -6,7 +6,7 @@ With q = r/h and support 2h:
     W(q, h) = sigma / 4 * (2 - q)^3              1 <= q <= 2
     W(q, h) = 0                                  q >= 2
 
-sigma = 1/(pi h^3) in 3D (seed Eq. 4) and 10/(7 pi h^2) in 2D.
+sigma = 1/(pi h^3) in 3D (the paper's Eq. 4) and 10/(7 pi h^2) in 2D.
 
 The pair loops need grad_i W_ij = (dW/dr) (r_i - r_j) / r, so :func:`grad_factor` returns
 (dW/dr) / r, which multiplies the separation vector directly and avoids a division per pair.
@@ -37,7 +37,7 @@ def kernel_sigma(h: float, dims: int) -> float:
 
 @njit(cache=True, inline="always")
 def kernel_value(r, inv_h, sigma):
-    """W(r, h) of seed Eq. 4."""
+    """W(r, h) of the paper's Eq. 4."""
     q = r * inv_h
     t = 2.0 - q
     inner = sigma * (1.0 - 1.5 * q * q + 0.75 * q * q * q)

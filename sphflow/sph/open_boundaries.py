@@ -1,4 +1,4 @@
-"""Open boundaries: the seed's buffer-zone inflow and a plane outflow (seed section 1, Figs. 4-5).
+"""Open boundaries: the reference paper's buffer-zone inflow and a plane outflow (the paper's section 1, Figs. 4-5).
 
 Buffer zone. Upstream of the inflow section (the plane x = x_in, normal +x) particles of kind
 BUFFER form a water column: a cross-section pattern (the "template", in the (y, z) plane)
@@ -8,7 +8,7 @@ rates), while they act on fluid and wall particles as ordinary neighbours. A buf
 that crosses x_in becomes FLUID and keeps its velocity and density.
 
 Two ways to feed the column:
-- ``preload`` (the seed's way): the whole column, of length V_b t_end, is built at the start;
+- ``preload`` (the reference paper's way): the whole column, of length V_b t_end, is built at the start;
   nothing is generated during the run.
 - ``recycle``: the column is only a few kernel supports long, and each time its tail has moved
   dp downstream a new slice is put at the upstream end, in slots of particles that left through
@@ -104,7 +104,7 @@ def place_slice(slots, template_y, template_z, template_rho, x_slice, velocity, 
 
 
 class BufferInflow:
-    """The buffer-zone inflow of seed section 1 as a post-step hook of :class:`Simulation`.
+    """The buffer-zone inflow of the paper's section 1 as a post-step hook of :class:`Simulation`.
 
     ``template_yz`` (m, shape (k, 2), z at the inflow section) and ``template_rho`` give one
     slice of the column,

@@ -1,4 +1,4 @@
-"""The rates of seed Eqs. 2-3 as a symmetric pair loop: each i-j pair is evaluated once.
+"""The rates of the paper's Eqs. 2-3 as a symmetric pair loop: each i-j pair is evaluated once.
 
 The equations are those of :mod:`.equations` (continuity, momentum with Monaghan viscosity);
 only the loop differs. A pair's kernel gradient, v_ij . r_ij and viscous term are the same

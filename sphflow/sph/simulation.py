@@ -28,7 +28,7 @@ class NumericalFailure(RuntimeError):
 
 
 class Simulation:
-    """Weakly compressible SPH with dynamic boundary particles (seed section 1).
+    """Weakly compressible SPH with dynamic boundary particles (the paper's section 1).
 
     ``lo``/``hi`` bound the domain: fluid that leaves it is taken out of the computation and
     counted in ``lost_left_domain``; fluid whose density leaves [rho_min, rho_max] is counted
@@ -218,7 +218,7 @@ class Simulation:
         self.lost_bad_density += bad
 
     def apply_shepard_filter(self) -> None:
-        """Replace fluid densities by their Shepard-filtered values (seed Eqs. 6-7)."""
+        """Replace fluid densities by their Shepard-filtered values (the paper's Eqs. 6-7)."""
         s, g = self.state, self.grid
         shepard_density(s.n_active, *g.in_grid_order((s.x, s.y, s.z)), s.rho, s.mass, s.kind, s.cell,
                         g.cell_start, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma, s.scratch)

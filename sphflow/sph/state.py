@@ -5,7 +5,7 @@ Kinds (int8):
 - WALL: dynamic boundary particle (Crespo et al. 2007): fixed position, density from continuity,
   pressure from the EOS; it repels fluid through the pressure term.
 - BUFFER: inflow particle moved only by its prescribed velocity; it acts on others but nothing
-  acts on it (seed section 1, buffer zone).
+  acts on it (the paper's section 1, buffer zone).
 - GONE: taken out of the computation (left the domain, or its density left the sane range).
   The cell sort moves gone particles behind the active ones, so loops run over ``n_active``.
 """
