@@ -21,6 +21,12 @@ docs/performance.md, so a pair that differs only in xi needs more runs before it
 anything). Writes ``<out>/<study>/comparison.csv`` (one
 row per pair) and, per pair, ``comparison_<label>.csv`` and ``.png`` of the wall profiles.
 Exit status 1 when a pair does not agree or a run did not complete.
+
+A run that never became steady has no steady means, so by default its pair cannot agree.
+``--unsteady-last`` averages such a run over the last two steady windows of its record instead
+(sphflow.diagnostics.steady_replay.last_windows: the runner's own summary over that span), and
+the pair's line and row say so (``averaged_over``): an estimate of a flow that was still
+changing, not a steady result.
 """
 
 from __future__ import annotations
@@ -37,7 +43,7 @@ import pandas as pd
 
 from sphflow.config import flatten, to_dict
 from sphflow.diagnostics.classify import class_name
-from sphflow.diagnostics.steady_replay import window_halves
+from sphflow.diagnostics.steady_replay import last_windows, window_halves
 from sphflow.io.runfile import read_run_file
 from sphflow.report.figures import new_figure, save_figure
 from sphflow.report.profiles import bend_profile
@@ -46,18 +52,21 @@ from sphflow.study.sweep import summary_lines, sweep
 
 
 def wall_table(run, reference, dp: float) -> pd.DataFrame:
-    """Per bend section: both runs' outer and inner mean elevations and their differences in dp."""
+    """Per bend section: both runs' outer and inner mean elevations, their differences in dp, and
+    the sum of the two runs' own window-to-window differences there in dp (how much each mean
+    moves from one window to the next: for reading a difference, not part of the check)."""
     theta, outer = bend_profile(run, "outer")
     theta_ref, outer_ref = bend_profile(reference, "outer")
     if not np.allclose(theta, theta_ref):
         raise SystemExit("the two runs do not have the same bend sections; compare needs the same bend")
-    _, inner = bend_profile(run, "inner")
-    _, inner_ref = bend_profile(reference, "inner")
-    return pd.DataFrame({
-        "theta_deg": theta,
-        "outer_m": outer, "outer_reference_m": outer_ref, "outer_difference_dp": (outer - outer_ref) / dp,
-        "inner_m": inner, "inner_reference_m": inner_ref, "inner_difference_dp": (inner - inner_ref) / dp,
-    })
+    columns = {"theta_deg": theta}
+    for side in ("outer", "inner"):
+        _, z = bend_profile(run, side)
+        _, z_ref = bend_profile(reference, side)
+        noise = bend_profile(run, side, "mean_surface_noise")[1] + bend_profile(reference, side, "mean_surface_noise")[1]
+        columns.update({f"{side}_m": z, f"{side}_reference_m": z_ref, f"{side}_difference_dp": (z - z_ref) / dp,
+                        f"{side}_window_noise_dp": noise / dp})
+    return pd.DataFrame(columns)
 
 
 def angle_sections(a: float, b: float, step_deg: float) -> float:
@@ -70,16 +79,49 @@ def angle_sections(a: float, b: float, step_deg: float) -> float:
 
 
 def xi_noise(ds) -> float:
+    return float(ds.attrs["xi_noise"])
+
+
+STEADY_WINDOW = "steady window"
+
+
+def as_compared(ds, unsteady_last: bool = False):
+    """The run file as compared, with what its two averaging windows say of its noise: attribute
+    ``xi_noise`` (their xi difference) and variable ``mean_surface_noise`` (section, side; their
+    mean surface difference [m]), NaN for a run that never became steady. For such a run, with
+    ``unsteady_last``, a copy whose results are those of its last two steady windows instead;
+    attribute ``averaged_over`` says which."""
+    over = STEADY_WINDOW
     halves = window_halves(ds)
-    return abs(halves[0].xi - halves[1].xi) if halves else math.nan
+    if halves is None and unsteady_last:
+        whole, *halves = last_windows(ds)
+        ds = ds.assign(
+            flow_class=whole.flow_class, beta_crown=whole.angles["beta_crown"], beta_invert=whole.angles["beta_invert"],
+            xi=whole.xi, gauge_depth_mean=whole.gauge_mean, steady_from=halves[0].steady_from,
+            mean_surface_elevation=(ds["mean_surface_elevation"].dims, whole.mean_surface))
+        over = (f"never steady: averaged over the last two {2 * halves[0].window_s:g} s windows of its record, "
+                f"{halves[0].steady_from:.2f}-{halves[1].stop:.2f} s")
+    dims = ds["mean_surface_elevation"].dims
+    if halves is None:
+        return ds.assign(mean_surface_noise=(dims, np.full(ds["mean_surface_elevation"].shape, np.nan))).assign_attrs(
+            averaged_over=over, xi_noise=math.nan)
+    older, newer = halves
+    return ds.assign(mean_surface_noise=(dims, np.abs(older.mean_surface - newer.mean_surface))).assign_attrs(
+        averaged_over=over, xi_noise=abs(older.xi - newer.xi))
 
 
 def compare_pair(label: str, spec, ds, ref_label: str, ref_spec, ref_ds, tolerance_dp: float) -> tuple[dict, pd.DataFrame]:
+    ds, ref_ds = (d if "xi_noise" in d.attrs else as_compared(d) for d in (ds, ref_ds))
     config = spec.config
     dp, scene = config.numerics.dp, config.scene
     table = wall_table(ds, ref_ds, dp)
-    worst = {side: float(np.nanmax(np.abs(table[f"{side}_difference_dp"]))) if len(table) else math.nan
-             for side in ("outer", "inner")}
+    worst, worst_at = {}, {}
+    for side in ("outer", "inner"):
+        difference = np.abs(table[f"{side}_difference_dp"].to_numpy())
+        k = int(np.nanargmax(difference)) if np.isfinite(difference).any() else None
+        worst[side] = float(difference[k]) if k is not None else math.nan
+        worst_at[side] = (float(table.theta_deg.iloc[k]), float(table[f"{side}_window_noise_dp"].iloc[k])) \
+            if k is not None else (math.nan, math.nan)
     missing = {side: int(np.count_nonzero(np.isfinite(table[f"{side}_m"]) != np.isfinite(table[f"{side}_reference_m"])))
                for side in ("outer", "inner")}
     step = float(scene.section_step_deg)
@@ -95,6 +137,8 @@ def compare_pair(label: str, spec, ds, ref_label: str, ref_spec, ref_ds, toleran
     row["gauge_difference_rel"] = abs(row["gauge_depth_mean"] - row["reference_gauge_depth_mean"]) / h0
     row["gauge_tolerance_rel"] = float(scene.gauge_tolerance)
     row["outer_worst_dp"], row["inner_worst_dp"] = worst["outer"], worst["inner"]
+    for side in ("outer", "inner"):
+        row[f"{side}_worst_at_deg"], row[f"{side}_worst_window_noise_dp"] = worst_at[side]
     row["sections_wet_in_one_only"] = missing["outer"] + missing["inner"]
     for name in ("simulated_time_s", "particle_steps", "wall_time_s"):
         row[name] = float(ds.attrs[name])
@@ -110,7 +154,14 @@ def compare_pair(label: str, spec, ds, ref_label: str, ref_spec, ref_ds, toleran
     }
     row["failed"] = "; ".join(name for name, ok in checks.items() if not ok)
     row["agrees"] = not row["failed"]
+    row["averaged_over"] = ds.attrs.get("averaged_over", STEADY_WINDOW)
+    row["reference_averaged_over"] = ref_ds.attrs.get("averaged_over", STEADY_WINDOW)
     return row, table
+
+
+def worst_text(row: dict, side: str) -> str:
+    return (f"at {row[f'{side}_worst_at_deg']:g} deg, where the runs' own windows differ by "
+            f"{row[f'{side}_worst_window_noise_dp']:.2f} dp")
 
 
 def plot(table: pd.DataFrame, label: str, ref_label: str, diameter: float, path: Path) -> None:
@@ -121,7 +172,7 @@ def plot(table: pd.DataFrame, label: str, ref_label: str, diameter: float, path:
     ax.plot(table.theta_deg, table.inner_m, "o", color="#0072B2", ms=4, label=f"inner wall, {label}")
     ax.axhline(diameter, color="0.4", lw=0.8, ls="--", label="crown")
     ax.set_xlabel("θ from the bend start [°]")
-    ax.set_ylabel("steady mean surface elevation [m]")
+    ax.set_ylabel("mean surface elevation [m]")
     ax.legend(fontsize=7, loc="lower right")
     save_figure(fig, path.parent, path.stem, f"{label} against {ref_label}")
 
@@ -182,6 +233,9 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default="results", help="results folder (default results)")
     parser.add_argument("--tolerance-dp", type=float, default=1.0, help="allowed wall difference in dp (default 1)")
     parser.add_argument("--no-run", action="store_true", help="compare the runs already there, run nothing")
+    parser.add_argument("--unsteady-last", action="store_true",
+                        help="average a run that never became steady over the last two steady windows of its "
+                             "record (an estimate, said so in the output) instead of leaving it without means")
     args = parser.parse_args(argv)
     if not (args.tolerance_dp > 0):
         parser.error(f"--tolerance-dp = {args.tolerance_dp!r} is out of range: allowed > 0")
@@ -199,23 +253,29 @@ def main(argv=None) -> int:
         if not path.exists():
             print(f"run {label} ({runs[label].run_id}) is not complete; see {folder / 'logs'}", file=sys.stderr)
             return 1
-        datasets[label] = read_run_file(path)
+        datasets[label] = as_compared(read_run_file(path), args.unsteady_last)
     rows = []
     for label, ref in todo:
         row, table = compare_pair(label, runs[label], datasets[label], ref, runs[ref], datasets[ref], args.tolerance_dp)
         stem = "comparison_" + re.sub(r"[^A-Za-z0-9_.=-]+", "_", label)
         table.to_csv(folder / f"{stem}.csv", index=False)
-        plot(table, label, ref, runs[label].config.scene.diameter, folder / f"{stem}.png")
+        shown = [name if over == STEADY_WINDOW else f"{name} (never steady: its last windows)"
+                 for name, over in ((label, row["averaged_over"]), (ref, row["reference_averaged_over"]))]
+        plot(table, *shown, runs[label].config.scene.diameter, folder / f"{stem}.png")
         rows.append(row)
         print(f"{label} against {ref}: {row['class']} / {row['reference_class']}; beta_crown {row['beta_crown']:g} / "
               f"{row['reference_beta_crown']:g} deg, beta_invert {row['beta_invert']:g} / {row['reference_beta_invert']:g} "
               f"deg; xi {row['xi']:.4f} / {row['reference_xi']:.4f} (noise {row['xi_noise']:.4f}); gauge "
-              f"{row['gauge_depth_mean']:.4f} / {row['reference_gauge_depth_mean']:.4f} m; walls: outer "
-              f"{row['outer_worst_dp']:.2f} dp, inner {row['inner_worst_dp']:.2f} dp at worst; stopped at "
+              f"{row['gauge_depth_mean']:.4f} / {row['reference_gauge_depth_mean']:.4f} m; walls at worst: outer "
+              f"{row['outer_worst_dp']:.2f} dp ({worst_text(row, 'outer')}), inner {row['inner_worst_dp']:.2f} dp "
+              f"({worst_text(row, 'inner')}); stopped at "
               f"{row['simulated_time_s']:.2f} / {row['reference_simulated_time_s']:.2f} s, "
               f"{row['particle_steps'] / 1e9:.2f}G / {row['reference_particle_steps'] / 1e9:.2f}G particle-steps, "
               f"wall {row['wall_time_s']:.0f} / {row['reference_wall_time_s']:.0f} s")
-        print(("AGREES" if row["agrees"] else "DIFFERS: " + row["failed"]) + f"; wrote {folder / stem}.csv and .png")
+        for name, over in ((label, row["averaged_over"]), (ref, row["reference_averaged_over"])):
+            if over != STEADY_WINDOW:
+                print(f"  ESTIMATE: {name} {over}")
+        print(("AGREES" if row["agrees"] else "DIFFERS, fails: " + row["failed"]) + f"; wrote {folder / stem}.csv and .png")
     pd.DataFrame(rows).to_csv(folder / "comparison.csv", index=False)
     print(f"wrote {folder / 'comparison.csv'}")
     return 0 if all(row["agrees"] for row in rows) else 1

@@ -5,6 +5,7 @@ their kept results say differ, and only by those."""
 from __future__ import annotations
 
 import importlib.util
+import math
 from pathlib import Path
 
 import pytest
@@ -67,3 +68,20 @@ def test_pairs_by_a_varied_parameter(kept):
     assert not module.same_value(False, 0) and module.same_value(0.0045, 0.0045000000000001)
     with pytest.raises(SystemExit, match="is not a case"):
         module.pairs(study, "nope", None, None)
+
+
+def test_a_run_never_steady_is_compared_only_when_asked_and_then_as_an_estimate():
+    module = compare_cases()
+    study = load_study(REPO / "studies" / "scene_length_7mm.toml")
+    runs = {spec.label: spec for spec in study.runs}
+    shortened = read_run_file(REPO / "results" / "sensitivity_dp_delta_z_1p5dp" / "runs" / f"{runs['shortened'].run_id}.nc")
+    full = read_run_file(REPO / "results" / "scene_length_7mm" / "runs" / f"{runs['full'].run_id}.nc")
+    plain, _ = module.compare_pair("shortened", runs["shortened"], shortened, "full", runs["full"], full, 1.0)
+    assert not plain["agrees"] and math.isnan(plain["reference_gauge_depth_mean"])
+    assert plain["reference_averaged_over"] == "steady window" and plain["averaged_over"] == "steady window"
+    estimate, table = module.compare_pair("shortened", runs["shortened"], shortened, "full", runs["full"],
+                                          module.as_compared(full, unsteady_last=True), 1.0)
+    assert estimate["reference_averaged_over"].startswith("never steady: averaged over the last two 0.2 s windows")
+    assert estimate["reference_gauge_depth_mean"] == pytest.approx(0.0900, abs=0.0002)  # results/README.md
+    assert estimate["beta_crown_sections"] == 0.0
+    assert table["outer_window_noise_dp"].notna().all() and (table["outer_window_noise_dp"] >= 0).all()

@@ -459,7 +459,8 @@ def test_saved_parameters_with_the_added_fields_rebuild_the_same_run():
         assert rebuilt.numerics == numerics and run_id(rebuilt) == run_id(config)
 
 
-KEPT_RUNS = sorted(path for study in ("sensitivity_dp", "sensitivity_dp_delta_z_1p5dp", "sensitivity_dp_delta_z_2dp")
+KEPT_STUDIES = ("sensitivity_dp", "sensitivity_dp_delta_z_1p5dp", "sensitivity_dp_delta_z_2dp", "scene_length_7mm")
+KEPT_RUNS = sorted(path for study in KEPT_STUDIES
                    for path in (Path(__file__).resolve().parents[1] / "results" / study / "runs").glob("*.nc"))
 
 

@@ -15,7 +15,7 @@ import pytest
 import xarray as xr
 
 from sphflow.diagnostics.steady import SteadyDetector, first_steady_sample
-from sphflow.diagnostics.steady_replay import replay, window_halves
+from sphflow.diagnostics.steady_replay import last_windows, replay, window_halves
 
 ROOT = Path(__file__).resolve().parent.parent
 #: Runs kept in git (results/README.md) of three kinds: an onset-search run (15 mm, gauge
@@ -67,3 +67,32 @@ def test_first_steady_sample_is_the_detector_replayed():
             stopped = detector.steady_at
     assert stopped is not None
     assert first_steady_sample(signals, window, 0.005, 2.0, first=30, min_samples=40) == stopped
+
+
+def test_the_last_windows_of_a_run_that_stopped_steady_are_its_own_results():
+    # a run stops at the end of its steady window, so its last two windows are that window
+    with xr.open_dataset(ROOT / KEPT[-1]) as ds:
+        ds.load()
+    whole, older, newer = last_windows(ds)
+    assert whole.flow_class == int(ds.flow_class) and whole.xi == float(ds.xi)
+    assert whole.gauge_mean == float(ds.gauge_depth_mean)
+    assert _same(whole.angles["beta_crown"], float(ds.beta_crown))
+    assert _same(whole.angles["beta_invert"], float(ds.beta_invert))
+    np.testing.assert_array_equal(whole.mean_surface, ds.mean_surface_elevation.values)
+    assert older.steady_from == float(ds.steady_from) and newer.stop == pytest.approx(float(ds.time[-1]))
+
+
+def test_the_last_windows_of_a_run_never_steady_average_its_last_samples():
+    # the experiment-length scene at 7 mm ran to t_end = 4 s without a steady window
+    # (results/README.md, scene_length_7mm); its probe record is what it is averaged over
+    with xr.open_dataset(ROOT / "results/scene_length_7mm/runs/bbf9549a6147.nc") as ds:
+        ds.load()
+    assert math.isnan(float(ds.steady_from)) and math.isnan(float(ds.gauge_depth_mean))
+    whole, older, newer = last_windows(ds)
+    samples = 2 * 20  # two windows of 0.2 s at 0.01 s
+    assert whole.gauge_mean == pytest.approx(float(np.nanmean(ds.gauge_depth.values[-samples:])), rel=1e-12)
+    assert older.steady_from == pytest.approx(float(ds.time[-samples]))
+    # the classification of the unsteady run already looked at that span: the same angle
+    assert whole.angles["beta_crown"] == float(ds.beta_crown)
+    outer = whole.mean_surface[:, 1]
+    assert np.isfinite(outer).all() and np.nanmax(outer) < 0.15  # wetted everywhere, below the crown

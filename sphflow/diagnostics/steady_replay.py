@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import xarray as xr
@@ -31,7 +31,7 @@ from ..config import RunConfig
 from ..hydraulics import flow_area
 from ..scenes.steady_watch import steady_watch_of
 from .steady import first_steady_sample
-from .summary import window_results
+from .summary import WindowResults, window_results
 
 #: The series window_results reads.
 SERIES = ("time", "surface_elevation", "crown_wetted", "gauge_depth", "specific_energy", "dry_arc_dp",
@@ -52,6 +52,9 @@ class ReplayedRun:
     beta_invert: float
     xi: float
     gauge_depth_mean: float
+    mean_surface: np.ndarray = field(default=None, compare=False, repr=False)
+    """(section, side) mean surface elevation over the window [m], as the run file's
+    mean_surface_elevation; NaN where dry or when never steady."""
 
 
 def run_config(ds: xr.Dataset) -> RunConfig:
@@ -147,7 +150,7 @@ def _replayed(record: _Record, window_s: float, end: int, steady: slice | None, 
     return ReplayedRun(window_s, float(time[steady.start]) if steady is not None else math.nan,
                        float(time[end - 1]) if end else math.nan, found.flow_class,
                        float(found.angles["beta_crown"]), float(found.angles["beta_invert"]), float(found.xi),
-                       float(found.gauge_mean))
+                       float(found.gauge_mean), found.mean_surface)
 
 
 def replay(ds: xr.Dataset, window_s: float) -> ReplayedRun:
@@ -173,3 +176,25 @@ def window_halves(ds: xr.Dataset) -> tuple[ReplayedRun, ReplayedRun] | None:
     older = _replayed(record, half_s, k, slice(k - 2 * window, k - window), max(1, window // 2))
     newer = _replayed(record, half_s, k, slice(k - window, k), max(1, window // 2))
     return older, newer
+
+
+def last_windows(ds: xr.Dataset) -> tuple[WindowResults, ReplayedRun, ReplayedRun]:
+    """A run's results averaged over the last 2 x ``time.steady_window`` of its record, as if
+    the detection had called that span steady, and each of its two windows averaged alone (their
+    difference is the noise, as in :func:`window_halves`).
+
+    For a run that never became steady this is an estimate of a flow that was still changing,
+    to be reported as such (pipelines/compare_cases.py ``--unsteady-last``). For a run that did,
+    it is the run's own result: a run stops at the end of its steady window.
+    """
+    record = _Record.of(ds)
+    window = record.samples(record.config.time.steady_window)
+    n = len(record.arrays["time"])
+    if n < 2 * window:
+        raise ValueError(f"run {ds.attrs.get('run_id', '?')} has {n} samples, fewer than the "
+                         f"2 x {window} of two steady windows")
+    whole = record.results(n, slice(n - 2 * window, n), window)
+    half_s = record.config.time.steady_window / 2.0
+    older = _replayed(record, half_s, n, slice(n - 2 * window, n - window), max(1, window // 2))
+    newer = _replayed(record, half_s, n, slice(n - window, n), max(1, window // 2))
+    return whole, older, newer

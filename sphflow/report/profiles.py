@@ -28,18 +28,20 @@ PANEL_WIDTH_IN = 3.5
 """Three panels of 3.5 in: 10.5 in, which report.html shows at 1008 CSS px, inside its page."""
 
 
-def bend_profile(ds: xr.Dataset, side: str = "inner") -> tuple[np.ndarray, np.ndarray]:
-    """(theta [degree], z [m]) of the steady mean surface elevation on one wall of the bend.
+def bend_profile(ds: xr.Dataset, side: str = "inner",
+                 variable: str = "mean_surface_elevation") -> tuple[np.ndarray, np.ndarray]:
+    """(theta [degree], z [m]) of the steady mean surface elevation (or another (section, side)
+    ``variable``) on one wall of the bend.
 
     Sections outside the bend (``section_kind`` other than ``bend`` or NaN theta) are left
     out; dry sections stay NaN. Empty arrays when the run file has no mean profile.
     """
-    if "mean_surface_elevation" not in ds or "theta" not in ds:
+    if variable not in ds or "theta" not in ds:
         return np.array([]), np.array([])
     theta = np.asarray(ds["theta"].values, dtype=float)
     kind = np.asarray(ds["section_kind"].values).astype(str) if "section_kind" in ds.variables else \
         np.where(np.isfinite(theta), "bend", "other")
-    z = np.asarray(ds["mean_surface_elevation"].sel(side=side).values, dtype=float)
+    z = np.asarray(ds[variable].sel(side=side).values, dtype=float)
     keep = (kind == "bend") & np.isfinite(theta)
     order = np.argsort(theta[keep], kind="stable")
     return theta[keep][order], z[keep][order]
