@@ -191,7 +191,15 @@ def _worker_threads() -> int | None:
 
 
 def _limit_threads(threads: int | None) -> None:
-    """Give numba ``threads`` threads for this run (numba's setting is per calling thread)."""
+    """Give numba ``threads`` threads for this run (numba's setting is per calling thread).
+
+    A worker process may have imported numba before its nanny set NUMBA_NUM_THREADS: a process
+    spawned by a console script (``sphflow pipeline quick``) imports that script again as its
+    main module, and it imports numba, whose configuration then holds the machine's default.
+    numba reads the environment again at every compile and refuses a thread count other than
+    the one its pool was launched with, so the first kernel compiled in such a worker failed the
+    run. Re-reading the configuration before the pool is launched makes both agree.
+    """
     if not threads:
         return
     os.environ.setdefault("NUMBA_NUM_THREADS", str(threads))
@@ -199,6 +207,7 @@ def _limit_threads(threads: int | None) -> None:
         import numba
     except ImportError:
         return
+    numba.config.reload_config()
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
 
 
