@@ -89,14 +89,16 @@ def as_compared(ds, unsteady_last: bool = False):
     """The run file as compared, with what its two averaging windows say of its noise: attribute
     ``xi_noise`` (their xi difference) and variable ``mean_surface_noise`` (section, side; their
     mean surface difference [m]), NaN for a run that never became steady. For such a run, with
-    ``unsteady_last``, a copy whose results are those of its last two steady windows instead;
-    attribute ``averaged_over`` says which."""
+    ``unsteady_last``, a copy whose angles, xi, gauge depth and mean surface are those of its last
+    two steady windows instead; its flow class stays the file's (the class rules need a steady
+    window, so the file's class is the one its evidence allows). Attribute ``averaged_over`` says
+    which."""
     over = STEADY_WINDOW
     halves = window_halves(ds)
     if halves is None and unsteady_last:
         whole, *halves = last_windows(ds)
         ds = ds.assign(
-            flow_class=whole.flow_class, beta_crown=whole.angles["beta_crown"], beta_invert=whole.angles["beta_invert"],
+            beta_crown=whole.angles["beta_crown"], beta_invert=whole.angles["beta_invert"],
             xi=whole.xi, gauge_depth_mean=whole.gauge_mean, steady_from=halves[0].steady_from,
             mean_surface_elevation=(ds["mean_surface_elevation"].dims, whole.mean_surface))
         over = (f"never steady: averaged over the last two {2 * halves[0].window_s:g} s windows of its record, "
