@@ -169,12 +169,15 @@ def window_halves(ds: xr.Dataset) -> tuple[ReplayedRun, ReplayedRun] | None:
     record = _Record.of(ds)
     window = record.samples(record.config.time.steady_window)
     k = record.steady_end(window)
-    if k is None:
-        return None
-    # each half alone, as the steady window of a run with half the window (2 x window/2 samples)
+    return None if k is None else _two_windows(record, window, k)
+
+
+def _two_windows(record: _Record, window: int, end: int) -> tuple[ReplayedRun, ReplayedRun]:
+    """The two windows of ``window`` samples that end at sample ``end``, each averaged alone, as
+    the steady window of a run with half the window (2 x window/2 samples)."""
     half_s = record.config.time.steady_window / 2.0
-    older = _replayed(record, half_s, k, slice(k - 2 * window, k - window), max(1, window // 2))
-    newer = _replayed(record, half_s, k, slice(k - window, k), max(1, window // 2))
+    older = _replayed(record, half_s, end, slice(end - 2 * window, end - window), max(1, window // 2))
+    newer = _replayed(record, half_s, end, slice(end - window, end), max(1, window // 2))
     return older, newer
 
 
@@ -193,8 +196,4 @@ def last_windows(ds: xr.Dataset) -> tuple[WindowResults, ReplayedRun, ReplayedRu
     if n < 2 * window:
         raise ValueError(f"run {ds.attrs.get('run_id', '?')} has {n} samples, fewer than the "
                          f"2 x {window} of two steady windows")
-    whole = record.results(n, slice(n - 2 * window, n), window)
-    half_s = record.config.time.steady_window / 2.0
-    older = _replayed(record, half_s, n, slice(n - 2 * window, n - window), max(1, window // 2))
-    newer = _replayed(record, half_s, n, slice(n - window, n), max(1, window // 2))
-    return whole, older, newer
+    return (record.results(n, slice(n - 2 * window, n), window), *_two_windows(record, window, n))
