@@ -211,3 +211,34 @@ def test_report_subcommand_passes_its_arguments(tmp_path, monkeypatch, capsys):
     assert "wrote" in capsys.readouterr().out
     args = parser.parse_args(["report", "results/x", "--curves", str(tmp_path / "no_curves")])
     assert args.func(args) == 2 and "limit-curve folder does not exist" in capsys.readouterr().err
+
+
+def test_the_dry_arc_table_sets_runs_at_two_spacings_side_by_side_in_millimetres():
+    # Two runs with known dry arcs (in dp, constant over the window except one outlier sample,
+    # which the median ignores); the table gives dp x arc in mm per bend section, and leaves
+    # out a run without a steady window.
+    import json
+
+    import xarray as xr
+
+    from sphflow.report.wave_angle import dry_arc_table
+
+    theta = np.array([np.nan, 0.0, 22.5, 45.0])
+    kind = np.array(["gauge", "bend", "bend", "bend"])
+
+    def run(dp, arcs_dp, steady=True):
+        series = np.tile(np.asarray(arcs_dp, float), (5, 1))
+        series[2] = 99.0  # one odd sample in the window
+        evidence = {"steady": steady, "window_samples": [0, 5]}
+        return xr.Dataset({"dry_arc_dp": (("time", "section"), series)},
+                          coords={"theta": ("section", theta), "section_kind": ("section", kind)},
+                          attrs={"classification_evidence": json.dumps(evidence)})
+
+    runs = [("a", "dp = 7 mm", run(0.007, [30.0, 28.0, 20.0, 10.0]), 0.15, 0.007),
+            ("b", "dp = 4.5 mm", run(0.0045, [45.0, 44.0, 30.0, 2.0]), 0.15, 0.0045),
+            ("c", "not steady", run(0.0045, [1.0, 1.0, 1.0, 1.0], steady=False), 0.15, 0.0045)]
+    table = dry_arc_table("s", runs)
+    assert [c.header for c in table.columns] == ["θ [°]", "dp = 7 mm (a) [mm]", "dp = 4.5 mm (b) [mm]"]
+    assert [r["theta"] for r in table.rows] == [0.0, 22.5, 45.0]  # bend sections only
+    assert [r["run0"] for r in table.rows] == pytest.approx([196.0, 140.0, 70.0])
+    assert [r["run1"] for r in table.rows] == pytest.approx([198.0, 135.0, 9.0])

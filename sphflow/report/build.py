@@ -471,8 +471,9 @@ def _wave_angle(studies: list[StudyResults], out: _Output) -> Section:
         "The reference paper calibrates on the section where the positive standing wave reaches the pipe invert "
         f"(its Fig. 7): β = {MEASURED_BETA_DEG:g}° from the bend start in the experiment (h0/D = 0.6, Fr0 = 2.28). "
         "β_invert is that section in a run: the first at or after β_crown (the wave reaches the crown) whose wall is "
-        "wetted all round. The table shows how both angles move with their rule's thresholds; the pictures show the "
-        "particles at the gauge and at both sections."))
+        "wetted all round. The first table shows how both angles move with their rule's thresholds; the second gives "
+        "the wall's largest dry arc along the bend in millimetres, so that runs at several spacings compare directly; "
+        "the pictures show the particles at the gauge and at both sections."))
     drawn = False
     for s in studies:
         runs = []
@@ -488,6 +489,9 @@ def _wave_angle(studies: list[StudyResults], out: _Output) -> Section:
             drawn = True
             sec.blocks.append(Heading(s.name))
             sec.blocks.append(out.table(table))
+            arcs = wave_angle.dry_arc_table(slug(s.name), runs)
+            if len(arcs.columns) > 1 and arcs.rows:
+                sec.blocks.append(out.table(arcs))
         calibration = [r for r in runs if is_calibration_case(s.table.loc[r[0]].get("scene.h0_over_D"),
                                                               s.table.loc[r[0]].get("scene.froude"))]
         for rid, label, ds, D, dp in calibration[:CROSS_SECTIONS_PER_STUDY]:

@@ -125,6 +125,34 @@ def threshold_table(name: str, runs: list[tuple[str, str, xr.Dataset, float, flo
                  rows=rows, notes=notes)
 
 
+def dry_arc_table(name: str, runs: list[tuple[str, str, xr.Dataset, float, float]]) -> Table:
+    """The wall's largest dry arc in millimetres at each bend section, one column per run.
+
+    The median over each run's steady window of ``dry_arc_dp`` times its dp: in metres rather
+    than in particles, so that runs at several spacings can be set side by side. Where the
+    arcs agree from one dp to the next, the open perimeter is a property of the flow, not of
+    the resolution. ``runs`` holds (run_id, label, dataset, D, dp); runs without a steady window
+    or a recorded dry arc are left out.
+    """
+    columns, rows, by_theta = [Column("theta", "θ [°]", fmt="g")], [], {}
+    for k, (rid, label, ds, _diameter, dp) in enumerate(runs):
+        window = _window(ds)
+        if window is None or "dry_arc_dp" not in ds or not np.isfinite(ds["dry_arc_dp"].values).any():
+            continue
+        arcs_mm = np.nanmedian(ds["dry_arc_dp"].values[window], axis=0) * dp * 1000.0
+        bend = ds["section_kind"].values.astype(str) == "bend"
+        for theta, arc in zip(ds["theta"].values[bend], arcs_mm[bend]):
+            by_theta.setdefault(round(float(theta), 6), {})[f"run{k}"] = float(arc)
+        columns.append(Column(f"run{k}", f"{label} ({rid}) [mm]", fmt=".0f"))
+    for theta in sorted(by_theta):
+        rows.append({"theta": theta, **by_theta[theta]})
+    notes = [f"The median over each run's steady window of the largest arc of the wall band that holds no fluid "
+             f"particle, in mm. The perimeter counts as closed (β_invert) where this arc is at most "
+             f"{CLOSED_GAP_DP:g} Δp0 in at least {SHARE:.0%} of the samples."]
+    return Table(name=f"{name}_dry_arc", caption=f"{name}: the wall's largest dry arc along the bend [mm].",
+                 columns=columns, rows=rows, notes=notes)
+
+
 def _section_of(ds: xr.Dataset, theta: float) -> int | None:
     if not math.isfinite(theta):
         return None
@@ -170,4 +198,4 @@ def cross_section_figure(ds: xr.Dataset, diameter: float, dp: float, folder: Pat
     return save_figure(fig, folder, stem, caption)
 
 
-__all__ = ["threshold_rows", "threshold_table", "cross_section_figure", "rule_beta_crown", "study_angles"]
+__all__ = ["threshold_rows", "threshold_table", "dry_arc_table", "cross_section_figure", "rule_beta_crown", "study_angles"]
