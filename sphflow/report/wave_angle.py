@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -139,7 +140,9 @@ def dry_arc_table(name: str, runs: list[tuple[str, str, xr.Dataset, float, float
         window = _window(ds)
         if window is None or "dry_arc_dp" not in ds or not np.isfinite(ds["dry_arc_dp"].values).any():
             continue
-        arcs_mm = np.nanmedian(ds["dry_arc_dp"].values[window], axis=0) * dp * 1000.0
+        with warnings.catch_warnings():  # a section without any sample in the window stays NaN (a dash)
+            warnings.simplefilter("ignore", RuntimeWarning)
+            arcs_mm = np.nanmedian(ds["dry_arc_dp"].values[window], axis=0) * dp * 1000.0
         bend = ds["section_kind"].values.astype(str) == "bend"
         for theta, arc in zip(ds["theta"].values[bend], arcs_mm[bend]):
             by_theta.setdefault(round(float(theta), 6), {})[f"run{k}"] = float(arc)
