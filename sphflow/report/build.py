@@ -490,7 +490,7 @@ def _wave_angle(studies: list[StudyResults], out: _Output) -> Section:
             sec.blocks.append(Heading(s.name))
             sec.blocks.append(out.table(table))
             arcs = wave_angle.dry_arc_table(slug(s.name), runs)
-            if len(arcs.columns) > 1 and arcs.rows:
+            if arcs.rows:  # rows only come from runs that recorded the arc
                 sec.blocks.append(out.table(arcs))
         calibration = [r for r in runs if is_calibration_case(s.table.loc[r[0]].get("scene.h0_over_D"),
                                                               s.table.loc[r[0]].get("scene.froude"))]

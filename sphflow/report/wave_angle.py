@@ -33,6 +33,11 @@ def _window(ds: xr.Dataset) -> slice | None:
     return slice(int(samples[0]), int(samples[1]))
 
 
+def _records_dry_arc(ds: xr.Dataset) -> bool:
+    """Whether a run file holds the wall's dry arc (files written before it was measured do not)."""
+    return "dry_arc_dp" in ds and bool(np.isfinite(ds["dry_arc_dp"].values).any())
+
+
 def _span(rows: list[dict], key: str, vary: str) -> str:
     """'a-b' over the rows that vary ``vary`` with the other thresholds at the rule."""
     rule = {"share": SHARE, "crown_reach_dp": CROWN_REACH_DP, "closed_gap_dp": CLOSED_GAP_DP}
@@ -49,8 +54,7 @@ def threshold_rows(ds: xr.Dataset, diameter: float, dp: float) -> list[dict] | N
     window = _window(ds)
     if window is None or "surface_elevation" not in ds:
         return None
-    arcs = ds["dry_arc_dp"].values[window] if "dry_arc_dp" in ds and np.isfinite(ds["dry_arc_dp"].values).any() \
-        else None
+    arcs = ds["dry_arc_dp"].values[window] if _records_dry_arc(ds) else None
     return beta_sensitivity(surface_elevation=ds["surface_elevation"].values[window], dry_arc_dp=arcs,
                             theta_deg=ds["theta"].values, section_kind=ds["section_kind"].values.astype(str),
                             diameter=diameter, dp=dp)
@@ -98,7 +102,7 @@ def threshold_table(name: str, runs: list[tuple[str, str, xr.Dataset, float, flo
         if sens is None:
             continue
         rule = next(r for r in sens if r["rule"])
-        recorded = "dry_arc_dp" in ds and np.isfinite(ds["dry_arc_dp"].values).any()
+        recorded = _records_dry_arc(ds)
         if not recorded:
             old.append(rid)
         rows.append({"run": label, "run_id": rid,
@@ -138,7 +142,7 @@ def dry_arc_table(name: str, runs: list[tuple[str, str, xr.Dataset, float, float
     columns, rows, by_theta = [Column("theta", "θ [°]", fmt="g")], [], {}
     for k, (rid, label, ds, _diameter, dp) in enumerate(runs):
         window = _window(ds)
-        if window is None or "dry_arc_dp" not in ds or not np.isfinite(ds["dry_arc_dp"].values).any():
+        if window is None or not _records_dry_arc(ds):
             continue
         with warnings.catch_warnings():  # a section without any sample in the window stays NaN (a dash)
             warnings.simplefilter("ignore", RuntimeWarning)
