@@ -102,6 +102,28 @@ def test_runs_complete_in_another_study_are_copied_not_recomputed(tmp_path, monk
     assert len(list((out / "b" / "runs").glob("*.nc"))) == 2
 
 
+def test_a_changed_study_reports_its_own_runs_not_those_of_its_earlier_version(tmp_path, monkeypatch):
+    """A study edited and swept again into the same folder leaves its earlier runs in runs/; the
+    report shows the runs of the study as last swept (a partial --match sweep included) and names
+    the others, never a map mixing the two versions."""
+    from sphflow.report.collect import load_study_results
+
+    setup_fakes(monkeypatch, tmp_path)
+    out = tmp_path / "results"
+    before = load_study(write_study(tmp_path, FOUR, "v1.toml"))
+    sweep(before, out, run_function=fake_run, progress=quiet())
+    after = load_study(write_study(tmp_path, FOUR.replace("[1.5, 3.0]", "[1.5, 2.5]"), "v2.toml"))
+    sweep(after, out, run_function=fake_run, match=["pair/h0_over_D=0.6*"], progress=quiet())
+    dropped = {r.run_id for r in before.runs} - {r.run_id for r in after.runs}
+    assert len(dropped) == 1 and len(list((out / "t" / "runs").glob("*.nc"))) == 5
+
+    study = load_study_results(out / "t")
+    assert set(study.table.index) == {r.run_id for r in after.runs} and set(study.datasets) == set(study.table.index)
+    assert [n for n in study.notes if f"{dropped.pop()}.nc (complete)" in n and "another version of the study" in n]
+    assert not [n for n in study.notes if "rebuilt" in n]
+    assert set(xr.open_dataset(out / "t" / "study.nc").attrs["study_runs"].split()) == {r.run_id for r in after.runs}
+
+
 def test_infrastructure_failures_are_retried_then_reported(tmp_path, monkeypatch):
     setup_fakes(monkeypatch, tmp_path)
     study = load_study(write_study(tmp_path, HEAD + "[grid]\nnumerics.alpha = [0.0]\n"))

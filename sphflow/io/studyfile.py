@@ -52,6 +52,10 @@ RUN_COSTS: dict[str, tuple[str, str]] = {
     "simulated_time_s": ("s", "simulated time the run reached"),
 }
 INT_COSTS = ("steps", "particles", "particle_steps")
+#: Attribute listing every run the study defined when its file was written (space separated),
+#: complete or not: a run file in runs/ that it does not name belongs to another version of the
+#: study (sphflow.report.collect leaves it out).
+STUDY_RUNS_ATTR = "study_runs"
 #: String variables per run, with their long_name: the run's labels, its whole configuration
 #: (so that a reader needs no run file for a parameter) and its provenance.
 RUN_LABELS: dict[str, str] = {
@@ -73,11 +77,14 @@ def axis_name(dotted: str) -> str:
 
 def aggregate_runs(run_paths: Iterable[str | os.PathLike], *, study_name: str, axes: list[str],
                    case_labels: Mapping[str, str] | None = None,
-                   base_parameters: Mapping[str, Any] | None = None) -> xr.Dataset:
+                   base_parameters: Mapping[str, Any] | None = None,
+                   study_runs: Iterable[str] | None = None) -> xr.Dataset:
     """One row per complete run along ``run``; coordinates ``run_id`` and one per axis.
 
     ``axes`` are dotted paths into each run's ``parameters`` ("scene.h0_over_D").
-    ``case_labels`` maps run_id -> label (default: "axis=value, ..."). Runs whose file is
+    ``case_labels`` maps run_id -> label (default: "axis=value, ..."). ``study_runs``, when
+    given, is every run_id the study defines (complete or not), stored as the attribute
+    ``study_runs``. Runs whose file is
     missing, incomplete, corrupt or lacks an axis are skipped with one ``UserWarning``
     listing them; a run_id seen twice is kept once. An axis that no readable run has raises
     ``ValueError`` (a misspelt axis, not a bad file). Rows are sorted by axis values.
@@ -95,8 +102,11 @@ def aggregate_runs(run_paths: Iterable[str | os.PathLike], *, study_name: str, a
         warnings.warn(f"study {study_name!r}: skipped {len(skipped)} run file(s): {listing}",
                       UserWarning, stacklevel=2)
     rows.sort(key=lambda row: (tuple(_sort_key(v) for v in row["axes"]), row["run_id"]))
-    return _study_dataset(rows, skipped, study_name=study_name, axes=axes, kind=kinds[0] if kinds else CONDUIT,
-                          case_labels=dict(case_labels or {}), base_parameters=base_parameters)
+    ds = _study_dataset(rows, skipped, study_name=study_name, axes=axes, kind=kinds[0] if kinds else CONDUIT,
+                        case_labels=dict(case_labels or {}), base_parameters=base_parameters)
+    if study_runs is not None:
+        ds.attrs[STUDY_RUNS_ATTR] = " ".join(sorted({str(rid) for rid in study_runs} | set(ds["run_id"].values.tolist())))
+    return ds
 
 
 def varying_parameters(parameters: Iterable[Mapping], first: Iterable[str] = ()) -> list[str]:

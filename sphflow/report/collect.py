@@ -7,9 +7,12 @@ table with one row per run (results, costs, provenance and every parameter under
 name such as ``numerics.alpha``) plus the run datasets, loaded into memory, for profiles.
 
 The table of complete runs is the study file's, as the sweep aggregated it
-(sphflow.io.studyfile.aggregate_runs). Where study.nc is missing, unreadable or stale (it
-does not list a complete run file in runs/, or predates the columns it holds now), the same
-function rebuilds it in memory from the run files, with a note; the report never writes it.
+(sphflow.io.studyfile.aggregate_runs). A study file names every run its study defined
+(``study_runs``): a run file in runs/ that it does not name is of another version of the study
+(a grid since changed) and is left out, with a note, so that two versions never share a map.
+Where study.nc is missing, unreadable or stale (it does not list a complete run file of the
+study in runs/, or predates the columns it holds now), the same function rebuilds it in memory
+from the run files, with a note; the report never writes it.
 Runs whose file is not complete are read through sphflow.io.runfile.read_summary and kept
 with their status and reason, without results.
 
@@ -31,7 +34,7 @@ import xarray as xr
 from ..config import flatten
 from ..io import aggregate_runs, read_run_file, read_study_file, read_summary
 from ..io.runfile import COST_ATTRS, CONDUIT, PROVENANCE_ATTRS, RESULTS, RunSummary
-from ..io.studyfile import varying_parameters
+from ..io.studyfile import STUDY_RUNS_ATTR, varying_parameters
 
 RESULT_VARIABLES = tuple(RESULTS)
 #: The study file's string column that makes it current: files written before it are rebuilt.
@@ -120,6 +123,30 @@ def _stale(ds: xr.Dataset, complete: dict[str, RunSummary]) -> str:
     return ""
 
 
+def _study_runs(ds: xr.Dataset | None) -> set[str] | None:
+    """The run_ids a study file says its study defined (None for a file that predates the list)."""
+    if ds is None or STUDY_RUNS_ATTR not in ds.attrs:
+        return None
+    return set(str(ds.attrs[STUDY_RUNS_ATTR]).split())
+
+
+def _other_versions(summaries: list[RunSummary], old: xr.Dataset | None, study_path: Path,
+                    notes: list[str]) -> list[RunSummary]:
+    """The run files of the study that ``old`` describes; the others are named in one note."""
+    members = _study_runs(old)
+    if members is None:
+        return summaries
+    foreign = [s for s in summaries if s.run_id not in members]
+    if foreign:
+        names = ", ".join(f"{s.path.name} ({s.status or 'incomplete'})" for s in foreign[:6])
+        more = f" and {len(foreign) - 6} more" if len(foreign) > 6 else ""
+        notes.append(f"{len(foreign)} run file(s) in {study_path.parent / 'runs'} are not runs of the study as "
+                     f"{study_path.name} (written {old.attrs.get('date_created', '?')}) defines it: {names}{more}. "
+                     "They are of another version of the study (or were copied in) and are left out of every "
+                     "table, figure and count; `sphflow sweep` of the study that made them lists them again")
+    return [s for s in summaries if s.run_id in members]
+
+
 def _axes_of(ds: xr.Dataset | None) -> list[str]:
     """The swept parameters (dotted) of a study file: the coordinates its ``axes`` names."""
     if ds is None:
@@ -150,7 +177,7 @@ def _rebuild(folder: Path, complete: dict[str, RunSummary], old: xr.Dataset | No
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # every file given was read just before
         ds = aggregate_runs([s.path for s in summaries], study_name=name, axes=axes, case_labels=labels,
-                            base_parameters=base)
+                            base_parameters=base, study_runs=_study_runs(old))
     cases = np.array([labels.get(str(rid), "") for rid in ds["run_id"].values], dtype=str)
     return ds.assign(case=("run", cases, ds["case"].attrs))
 
@@ -203,9 +230,9 @@ def load_study_results(folder: str | Path) -> StudyResults:
             problem = f"cannot be read ({type(err).__name__}: {err})"
             unreadable.append((path, problem))
             notes.append(f"unreadable run file {path}: {problem}; it is left out of every table, figure and count")
-    complete = {s.run_id: s for s in summaries if s.complete}
-
     old = _study_file(study_path, summaries, notes)
+    summaries = _other_versions(summaries, old, study_path, notes)
+    complete = {s.run_id: s for s in summaries if s.complete}
     study = old
     why = _stale(old, complete) if old is not None else "missing"
     if why:

@@ -280,7 +280,7 @@ class _Driver:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)  # files were checked just above
                 ds = aggregate_runs([self.folders.run_path(rid) for rid in complete], study_name=self.study.name,
-                                    axes=axes, case_labels=labels,
+                                    axes=axes, case_labels=labels, study_runs=specs,
                                     base_parameters=to_dict(self.study.base, include_output=False))
             self.result.study_file = write_study_file(ds, self.folders.study_file)
         if self.result.onset:
