@@ -5,6 +5,7 @@ counts are exact: with progress due every 60 s and steps 7 s apart, 600 s of wal
 floor(600 / 63) = 9 lines (a line is due at the first step 60 s or more after the last one).
 """
 
+import math
 import types
 
 import pytest
@@ -27,7 +28,7 @@ def fake_sim(time_s, steps):
 
 def fake_controller():
     return types.SimpleNamespace(history=[], done=False, outcome="running", h0=0.09, corrections=0,
-                                 column=types.SimpleNamespace(particles=40))
+                                 max_corrections=3, next_reading_s=math.nan, column=types.SimpleNamespace(particles=40))
 
 
 def summary(rid="abc", steps=10):
@@ -57,6 +58,7 @@ def test_each_gauge_decision_is_written_once(tmp_path):
     log.update(fake_sim(0.1, 1), 1.5, controller)
     controller.history.append({"time_s": 0.4, "particles_per_slice": 40, "gauge_depth_m": 0.083,
                                "gauge_depth_std_m": 0.002})
+    controller.column.particles, controller.corrections, controller.next_reading_s = 43, 1, 0.81
     for _ in range(3):
         log.update(fake_sim(0.4, 2), 1.5, controller)
     controller.history.append({"time_s": 0.7, "particles_per_slice": 43, "gauge_depth_m": 0.0893,
@@ -68,6 +70,9 @@ def test_each_gauge_decision_is_written_once(tmp_path):
     assert text.count("gauge match at t") == 2
     assert "column of 40 particles per slice gives gauge depth 0.0830 m (std 0.0020 m; target h0 = 0.0900 m)" in text
     assert text.count("gauge match matched; column of 43 particles per slice after 1 corrections") == 1
+    # what the reading at 0.4 s made the match do, once
+    assert text.count("gauge match: column changed to 43 particles per slice (correction 1 of at most 3); "
+                      "the next reading ends at t = 0.810 s") == 1
 
 
 def test_retried_run_keeps_both_summaries(tmp_path):

@@ -86,10 +86,15 @@ class RunLog:
         self.write(progress_line(sim, t_end, now - self.started))
 
     def _gauge(self, controller) -> None:
-        for entry in controller.history[self.gauge_entries:]:
+        new = controller.history[self.gauge_entries:]
+        for entry in new:
             self.write(f"gauge match at t = {entry['time_s']:.3f} s: column of {entry['particles_per_slice']} "
                        f"particles per slice gives gauge depth {entry['gauge_depth_m']:.4f} m "
                        f"(std {entry['gauge_depth_std_m']:.4f} m; target h0 = {controller.h0:.4f} m)")
+        if new and not controller.done:  # the reading missed h0 and the column was changed
+            self.write(f"gauge match: column changed to {controller.column.particles} particles per slice "
+                       f"(correction {controller.corrections} of at most {controller.max_corrections}); the next "
+                       f"reading ends at t = {controller.next_reading_s:.3f} s")
         self.gauge_entries = len(controller.history)
         if controller.done and not self.gauge_outcome_written:
             self.gauge_outcome_written = True

@@ -291,6 +291,11 @@ class GaugeDepthController:
         self.last_change = sim.time
         self.measure_from = sim.time + self.delay
 
+    @property
+    def next_reading_s(self) -> float:
+        """Simulated time at which the next gauge reading (a mean over AVERAGING_S) is complete."""
+        return self.measure_from + AVERAGING_S
+
     def _finish(self, matched: bool, outcome: str) -> None:
         self.done, self.matched, self.outcome = True, matched, outcome
 
