@@ -4,6 +4,8 @@ import json
 import pickle
 import types
 
+import pytest
+
 from sphflow.api import build_simulation
 from sphflow.cli import main
 from sphflow.config import FluidConfig, NumericsConfig, RunConfig, TimeConfig, validate
@@ -41,6 +43,9 @@ def test_checkpoint_times_the_saved_simulation(tmp_path, capsys):
     assert main(["bench", "--checkpoint", str(path), "--steps", "2", "--json", str(out)]) == 0
     fig = json.loads(out.read_text())
     assert fig["particles"] == sim.n_total and fig["steps"] == 2 and fig["settled_s"] == sim.time
+    # particle-steps count active particles only; the memory is that of every slot
+    assert fig["particle_steps_per_s"] == pytest.approx(fig["active_particles"] * 2 / fig["wall_time_s"], rel=0.01)
+    assert fig["bytes_per_active_particle"] * fig["active_particles"] == pytest.approx(sim.nbytes(), rel=0.01)
     assert "r1" in fig["scene"] and fig["pair_interactions_per_s"] > 0
 
 
@@ -51,3 +56,20 @@ def test_checkpoint_is_refused_with_comparisons_and_when_missing(tmp_path, capsy
     path.write_bytes(b"")
     assert main(["bench", "--checkpoint", str(path), "--compare"]) == 2
     assert "--checkpoint times one CPU simulation" in capsys.readouterr().err
+
+
+def test_a_scene_with_reserved_slots_reports_active_particles_and_both_byte_figures():
+    """A pipe bend's checkpoint holds slots for the inflow still to come (360k slots, 239k active
+    at 4.5 mm): the figures must not call the slots particles."""
+    from sphflow.checks.bench import format_figures
+
+    fig = {"scene": "checkpoint x", "dp_m": 0.0045, "pair_loop": "symmetric", "copies": 1, "particles": 360_000,
+           "active_particles": 240_000, "fluid_particles": 167_000, "steps": 40, "timed_from_s": 0.648,
+           "settled_s": 0.648, "wall_time_s": 7.0, "particle_steps_per_s": 1.37e6, "pair_interactions_per_s": 5.6e7,
+           "pairs_per_particle_per_evaluation": 21.3, "bytes_per_particle": 210.0, "bytes_per_active_particle": 315.0,
+           "numba_threads": 2, "cpu_count": 2}
+    text = format_figures(fig)
+    assert "240000 active on average over the timed steps, in 360000 slots (167000 fluid)" in text
+    assert "210 per slot, 315 per active particle" in text
+    fig.update(active_particles=360_000)
+    assert "particles                  360000 (167000 fluid)" in format_figures(fig)

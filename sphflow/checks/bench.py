@@ -209,6 +209,7 @@ def time_steps(settled: tuple[Simulation, dict], steps: int, profile: bool = Fal
         "device": _device(sim),
         "pair_loop": sim.pair_loop,
         "particles": n,
+        "active_particles": round(particle_steps / steps) if steps else n,
         "steps": sim.steps - steps_before,
         "timed_from_s": timed_from,
         "simulated_time_s": sim.time,
@@ -219,6 +220,7 @@ def time_steps(settled: tuple[Simulation, dict], steps: int, profile: bool = Fal
         "pair_interactions_per_s": pairs / wall,
         "pairs_per_particle_per_evaluation": pairs / (2.0 * particle_steps),
         "bytes_per_particle": sim.nbytes() / n,
+        "bytes_per_active_particle": sim.nbytes() / max(round(particle_steps / steps) if steps else n, 1),
         **({"phase_ns_per_particle_step": {k: 1e9 * v / particle_steps for k, v in phases.items()}}
            if phases is not None else {}),
         "numba_threads": numba.get_num_threads(),
@@ -239,19 +241,37 @@ def alternate(sims: list, steps: int, alternations: int = ALTERNATIONS, profile:
     return figures
 
 
+def _reserves_slots(fig: dict) -> bool:
+    """A scene with inflow holds slots for particles still to enter (a pipe bend's checkpoint)."""
+    return fig.get("active_particles", fig["particles"]) != fig["particles"]
+
+
+def _particles_line(fig: dict) -> str:
+    if _reserves_slots(fig):
+        return (f"{fig['active_particles']} active on average over the timed steps, in {fig['particles']} slots "
+                f"({fig['fluid_particles']} fluid)")
+    return f"{fig['particles']} ({fig['fluid_particles']} fluid)"
+
+
+def _bytes_line(fig: dict) -> str:
+    if _reserves_slots(fig):
+        return f"{fig['bytes_per_particle']:.0f} per slot, {fig['bytes_per_active_particle']:.0f} per active particle"
+    return f"{fig['bytes_per_particle']:.0f}"
+
+
 def format_figures(fig: dict) -> str:
     lines = [
         f"scene                      {fig['scene']} (dp = {fig['dp_m'] * 1000:g} mm, {fig['pair_loop']} pair loop"
         + (f", {fig['backend']} backend" if fig.get("backend", "cpu") != "cpu" else "")
         + (f", {fig['copies']} copies one after another)" if fig["copies"] != 1 else ")"),
-        f"particles                  {fig['particles']} ({fig['fluid_particles']} fluid)",
+        f"particles                  {_particles_line(fig)}",
         f"steps                      {fig['steps']} timed from t = {fig['timed_from_s']:.3g} s "
         f"(settled to {fig['settled_s']:.3g} s)",
         f"wall time                  {fig['wall_time_s']:.3f} s",
         f"particle-steps per second  {fig['particle_steps_per_s']:.4g}",
         f"pair interactions per s    {fig['pair_interactions_per_s']:.4g} "
         f"({fig['pairs_per_particle_per_evaluation']:.1f} per particle per evaluation)",
-        f"bytes per particle         {fig['bytes_per_particle']:.0f}"
+        f"bytes per particle         {_bytes_line(fig)}"
         + (" on the device" if fig.get("backend", "cpu") != "cpu" else ""),
         f"numba threads              {fig['numba_threads']} (of {fig['cpu_count']} CPUs)",
     ]
