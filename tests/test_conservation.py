@@ -5,7 +5,12 @@
 - Energy: with alpha > 0 and no inflow, kinetic + potential + elastic energy of a settling
   tank never grows (each sample <= the previous one plus 1e-9 of the total, round-off).
 - Lost fluid: a particle with a NaN density is taken out and counted; the rest goes on.
+- Angular momentum along a curved wall: the dynamic boundary particles push fluid (nearly) only
+  along the wall's normal, so a film running round the inside of the pipe's circular wall
+  without gravity keeps its angular momentum about the pipe axis (tolerances at the test).
 """
+
+import math
 
 from dataclasses import replace
 
@@ -17,7 +22,8 @@ from sphflow.config import FluidConfig, NumericsConfig, RunConfig, validate
 from sphflow.diagnostics.energy import energy_budget
 from sphflow.scenes import HydrostaticTank
 from sphflow.sph.simulation import Simulation
-from sphflow.sph.state import FLUID, GONE, ParticleState
+from sphflow.scenes.pipe_geometry import wall_ring
+from sphflow.sph.state import FLUID, GONE, WALL, ParticleState
 
 
 def free_blob(n_side=20, dp=0.005, seed=1):
@@ -91,3 +97,54 @@ def test_shepard_filter_ignores_fluid_removed_earlier_in_the_step():
     sim.apply_shepard_filter()
     fluid = s.kind[: s.n_active] == FLUID
     assert np.isfinite(s.rho[: s.n_active][fluid]).all()
+
+
+def film_in_a_pipe_wall(dp: float, thickness: float, speed: float, diameter: float = 0.15) -> ParticleState:
+    """A 2D cross-section of the pipe (its two wall rings, as the conduit scenes build them) with
+    a film of the given thickness all round the inside, moving along the wall at ``speed``."""
+    radius = 0.5 * diameter
+    walls = wall_ring(diameter, dp, 2)  # (eta, zeta), the axis at (0, radius)
+    m = int(math.ceil(radius / dp)) + 1
+    grid = (np.arange(-m, m) + 0.5) * dp
+    eta, zeta = (a.ravel() for a in np.meshgrid(grid, grid + radius, indexing="ij"))
+    r = np.hypot(eta, zeta - radius)
+    film = (r <= radius - 0.5 * dp + 1e-9) & (r > radius - 0.5 * dp - thickness)  # fluid starts dp from the wall
+    eta, zeta, r = eta[film], zeta[film], r[film]
+    x = np.concatenate([eta, walls[:, 0]])
+    z = np.concatenate([zeta, walls[:, 1]])
+    vx = np.concatenate([-(zeta - radius) / r * speed, np.zeros(len(walls))])
+    vz = np.concatenate([eta / r * speed, np.zeros(len(walls))])
+    kind = np.concatenate([np.full(len(eta), FLUID, np.int8), np.full(len(walls), WALL, np.int8)])
+    return ParticleState(x, 0.0, z, vx, 0.0, vz, 1000.0, 1000.0 * dp**2, kind)
+
+
+def test_a_film_keeps_its_angular_momentum_along_the_curved_pipe_wall():
+    """A film 2 dp thick (dp = 4.5 mm, the calibration spacing) at 2 m/s round the inside of the
+    D = 0.15 m wall, no gravity, alpha = 0: the wall's forces act along r_ij between particles,
+    which on a wall of discrete particles has a tangential part, so they can only nearly keep
+    the angular momentum about the axis. Measured (2026-12-18): 94.7% of it after 0.05 s, lost
+    while the film, started at rest density, is pressed against the wall, then 0.1% more by
+    0.2 s (one turn round the wall is 0.24 s). The first loss shrinks with dp at a fixed
+    thickness (3.3% at 3 mm, 1.6% at 1.5 mm). Tolerances: at least 90% at 0.2 s, and at most
+    1% lost from 0.05 to 0.2 s; with alpha = 0.1 on the walls, a tangential drag, the film loses
+    7% in that interval."""
+    dp, radius = 0.0045, 0.075
+    state = film_in_a_pipe_wall(dp, 2 * dp, 2.0)
+    sim = Simulation(state, (-radius - 3 * dp, -dp, -3 * dp), (radius + 3 * dp, dp, 2 * radius + 3 * dp), 2,
+                     FluidConfig(gravity=0.0), NumericsConfig(dp=dp, alpha=0.0, shepard_every=35))
+    n_fluid = sim.state.count(FLUID)
+
+    def angular_momentum():
+        s = sim.state
+        fluid = s.kind[: s.n_active] == FLUID
+        x, z = s.x[: s.n_active][fluid], s.z[: s.n_active][fluid] - radius
+        return float(np.sum(x * s.vz[: s.n_active][fluid] - z * s.vx[: s.n_active][fluid]))
+
+    start = angular_momentum()
+    sim.run(0.05)
+    settled = angular_momentum()
+    sim.run(0.2)
+    end = angular_momentum()
+    assert sim.state.count(FLUID) == n_fluid  # nothing left through the wall
+    assert end / start >= 0.90, (settled / start, end / start)
+    assert end / settled >= 0.99, (settled / start, end / start)
