@@ -57,6 +57,26 @@ def test_momentum_is_conserved_without_gravity_and_walls():
     assert np.all(np.abs(momentum() - p0) < 1e-10 * scale)
 
 
+def test_a_body_force_moves_the_centre_of_mass_by_itself():
+    """Pair forces cancel in pairs, so with a body force b and no walls the fluid's mean
+    velocity grows by b t exactly (to round-off, 1e-10 of b t), whatever b's direction."""
+    dp = 0.005
+    state = free_blob(dp=dp)
+    force = (3.0, 0.0, -4.0)
+    sim = Simulation(state, (-0.5, -dp, -0.5), (0.6, dp, 0.6), 2, FluidConfig(), NumericsConfig(dp=dp, alpha=0.1,
+                     shepard_every=0), body_force=force)
+    n = sim.state.n_active
+    before = np.array([sim.state.vx[:n].mean(), sim.state.vz[:n].mean()])
+    for _ in range(20):
+        sim.step()
+    gained = np.array([sim.state.vx[:n].mean(), sim.state.vz[:n].mean()]) - before
+    want = np.array([force[0], force[2]]) * sim.time
+    assert np.abs(gained - want).max() <= 1e-10 * np.abs(want).max(), (gained, want)
+    with pytest.raises(ValueError, match="body_force"):
+        Simulation(free_blob(dp=dp), (-0.5, -dp, -0.5), (0.6, dp, 0.6), 2, FluidConfig(), NumericsConfig(dp=dp),
+                   body_force=(1.0, float("nan"), 0.0))
+
+
 def test_energy_never_grows_in_a_settling_tank():
     config = RunConfig(scene=HydrostaticTank(dims=2), numerics=NumericsConfig(dp=0.004, alpha=0.1))
     sim, _ = build_simulation(config)

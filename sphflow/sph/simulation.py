@@ -56,7 +56,7 @@ class Simulation:
     _phase_clock = 0.0
 
     def __init__(self, state: ParticleState, lo, hi, dims: int, fluid: FluidConfig, numerics: NumericsConfig,
-                 pair_loop: str = "symmetric"):
+                 pair_loop: str = "symmetric", body_force: tuple[float, float, float] | None = None):
         if dims not in (2, 3):
             raise ValueError(f"dims = {dims!r} is out of range: allowed 2 or 3")
         if pair_loop not in self.PAIR_LOOPS:
@@ -69,7 +69,12 @@ class Simulation:
         self.h = numerics.h
         self.sigma = kernel_sigma(self.h, dims)
         self.grid = CellGrid(lo, hi, 2.0 * self.h, dims, CELLS_PER_SUPPORT)
-        self.gravity_grid = self.grid.in_grid_order((0.0, 0.0, -fluid.gravity))
+        # the fluid's body force per unit mass, world axes [m/s^2]: gravity unless a scene needs
+        # another (the cross-section analogue of a bend adds the centrifugal acceleration)
+        force = (0.0, 0.0, -fluid.gravity) if body_force is None else tuple(float(a) for a in body_force)
+        if len(force) != 3 or not all(math.isfinite(a) for a in force):
+            raise ValueError(f"body_force = {body_force!r} is out of range: allowed three finite numbers [m/s^2]")
+        self.gravity_grid = self.grid.in_grid_order(force)
         self.rho_floor = fluid.rho0 if numerics.wall_density_floor else 0.0
         self.rho_min = numerics.rho_min_ratio * fluid.rho0
         self.rho_max = numerics.rho_max_ratio * fluid.rho0
