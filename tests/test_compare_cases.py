@@ -4,11 +4,12 @@ their kept results say differ, and only by those."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
 from pathlib import Path
 
 import pytest
+
+from pipeline_scripts import load_pipeline_script
 
 from sphflow.io.runfile import read_run_file
 from sphflow.study.spec import load_study
@@ -17,10 +18,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def compare_cases():
-    spec = importlib.util.spec_from_file_location("compare_cases", REPO / "pipelines" / "compare_cases.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_pipeline_script("compare_cases")
 
 
 @pytest.fixture(scope="module")

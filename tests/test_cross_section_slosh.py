@@ -10,21 +10,15 @@ written. Bad arguments stop with the parameter named before anything runs.
 
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import pandas as pd
 import pytest
-
-REPO = Path(__file__).resolve().parents[1]
+from pipeline_scripts import load_pipeline_script
 
 
 def slosh_module():
-    spec = importlib.util.spec_from_file_location("cross_section_slosh", REPO / "pipelines" / "cross_section_slosh.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_pipeline_script("cross_section_slosh")
 
 
 def test_the_section_starts_at_the_resting_dry_arc_and_tilts_towards_the_outer_wall(tmp_path, capsys):

@@ -111,12 +111,9 @@ def test_sphflow_sweep_refuses_more_workers_than_gpus_before_starting_anything(t
 
 
 def slurm_example():
-    import importlib.util
+    from pipeline_scripts import load_pipeline_script
 
-    spec = importlib.util.spec_from_file_location("slurm_example", TESTS.parent / "pipelines" / "slurm_example.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_pipeline_script("slurm_example")
 
 
 def test_the_slurm_example_asks_one_gpu_per_job_for_a_cuda_study(tmp_path):
