@@ -61,14 +61,9 @@ def cross_section(config) -> tuple[Simulation, float, float]:
     kind = np.concatenate([np.full(len(water), FLUID, np.int8), np.full(len(walls), WALL, np.int8)])
     rho = hydrostatic_density(np.maximum(h0 - points[:, 1], 0.0), fluid.rho0, fluid.tait_b, fluid.gamma,
                               fluid.gravity)
-    def zero():
-        return np.zeros(len(points))
-
-    state = ParticleState(points[:, 0], zero(), points[:, 1], zero(), zero(), zero(), rho,
-                          np.full(len(points), fluid.rho0 * dp * dp), kind)
-    numerics = config.numerics
-    pad = 3 * dp * wall_layers(numerics.coef_h)
-    sim = Simulation(state, (-0.5 * D - pad, 0.0, -pad), (0.5 * D + pad, 0.0, D + pad), 2, fluid, numerics,
+    state = ParticleState(points[:, 0], 0.0, points[:, 1], 0.0, 0.0, 0.0, rho, fluid.rho0 * dp * dp, kind)
+    pad = 3 * dp * wall_layers(config.numerics.coef_h)
+    sim = Simulation(state, (-0.5 * D - pad, 0.0, -pad), (0.5 * D + pad, 0.0, D + pad), 2, fluid, config.numerics,
                      body_force=(-v0 * v0 / R, 0.0, -fluid.gravity))
     return sim, v0, R
 

@@ -11,7 +11,6 @@
 """
 
 import math
-
 from dataclasses import replace
 
 import numpy as np
@@ -21,8 +20,8 @@ from sphflow.api import build_simulation
 from sphflow.config import FluidConfig, NumericsConfig, RunConfig, validate
 from sphflow.diagnostics.energy import energy_budget
 from sphflow.scenes import HydrostaticTank
-from sphflow.sph.simulation import Simulation
 from sphflow.scenes.pipe_geometry import wall_ring
+from sphflow.sph.simulation import Simulation
 from sphflow.sph.state import FLUID, GONE, WALL, ParticleState
 
 

@@ -203,13 +203,14 @@ def time_steps(settled: tuple[Simulation, dict], steps: int, profile: bool = Fal
     sim.phase_seconds = None
     pairs = sim.pair_interactions - pairs_before
     n = sim.n_total
+    active = round(particle_steps / steps) if steps else n  # mean over the timed steps
     return {
         **scene_info,
         "backend": sim.backend,
         "device": _device(sim),
         "pair_loop": sim.pair_loop,
         "particles": n,
-        "active_particles": round(particle_steps / steps) if steps else n,
+        "active_particles": active,
         "steps": sim.steps - steps_before,
         "timed_from_s": timed_from,
         "simulated_time_s": sim.time,
@@ -220,7 +221,7 @@ def time_steps(settled: tuple[Simulation, dict], steps: int, profile: bool = Fal
         "pair_interactions_per_s": pairs / wall,
         "pairs_per_particle_per_evaluation": pairs / (2.0 * particle_steps),
         "bytes_per_particle": sim.nbytes() / n,
-        "bytes_per_active_particle": sim.nbytes() / max(round(particle_steps / steps) if steps else n, 1),
+        "bytes_per_active_particle": sim.nbytes() / max(active, 1),
         **({"phase_ns_per_particle_step": {k: 1e9 * v / particle_steps for k, v in phases.items()}}
            if phases is not None else {}),
         "numba_threads": numba.get_num_threads(),
