@@ -18,7 +18,7 @@ from sphflow.api import build_simulation
 from sphflow.config import FluidConfig, NumericsConfig, RunConfig, TimeConfig, validate
 from sphflow.scenes import DamBreak2D, DamBreakObstacle, PipeBend
 from sphflow.sph.neighbours import CellGrid
-from sphflow.sph.pair_loop import plan_slabs
+from sphflow.sph.pair_loop import assign_slabs, plan_slabs
 from sphflow.sph.state import BUFFER, FLUID, WALL
 
 RATES = ("ax", "ay", "az", "drho", "visc_rate")
@@ -222,3 +222,44 @@ def test_both_cell_grids_find_every_pair_within_the_support(reach):
     for k in first:
         a, b = first[k][order_a], second[k][order_b]
         assert np.abs(a - b).max() <= 1e-10 * np.abs(a).max(), k
+
+
+def test_slab_assignment_takes_each_slab_once_and_balances_the_threads():
+    # Each colour's slabs go to the workers exactly once; LPT leaves the workers' loads at most
+    # one slab apart. The profile of the bench at 0.2 s (docs/performance.md: slab costs falling
+    # from the dense end of the tank to nothing) is the case the contiguous split numba makes of
+    # a prange got wrong: one thread had 5.4x the other's work.
+    rng = np.random.default_rng(5)
+    bench_like = np.array([1.91, 1.81, 1.91, 1.99, 1.90, 1.81, 1.62, 1.75, 1.69, 1.41, 0.99, 0.79, 0.57, 0.24,
+                           0.02, 0.0, 0.0])
+    for slab_work, threads in [(bench_like, 2), (rng.random(40), 2), (rng.random(40), 3), (rng.random(9), 8),
+                               (np.ones(1), 2), (rng.random(2), 1)]:
+        edges = np.arange(len(slab_work) + 1)  # one layer per slab: the work per layer is the slab's
+        schedule = assign_slabs(edges, slab_work, threads)
+        for colour, (starts, order) in enumerate(schedule):
+            assert len(starts) == threads + 1 and starts[0] == 0 and starts[-1] == len(order)
+            assert sorted(order.tolist()) == list(range(colour, len(slab_work), 2))
+            loads = np.array([slab_work[order[starts[w]:starts[w + 1]]].sum() for w in range(threads)])
+            if len(order):
+                assert loads.max() - loads.min() <= slab_work[order].max() + 1e-12
+    starts, order = assign_slabs(np.arange(len(bench_like) + 1), bench_like, 2)[0]
+    loads = [bench_like[order[starts[w]:starts[w + 1]]].sum() for w in range(2)]
+    assert max(loads) / min(loads) < 1.1
+
+
+def test_the_loop_counts_each_layers_pairs_for_the_next_plan():
+    # The per-layer counts the plan balances by add up to the pairs the loop reports, and fall
+    # in the layers that hold moving particles.
+    numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    config = RunConfig(
+        scene=PipeBend(upstream_length=0.3, downstream_length=0.2, gauge_distance=0.1),
+        numerics=NumericsConfig(dp=0.015), time=TimeConfig(t_end=0.1, stop_when_steady=False),
+    )
+    sim = stepped(config, 5)
+    before = sim.pair_interactions
+    sim._rates()
+    assert sim.layer_pairs.sum() == sim.pair_interactions - before > 0
+    g = sim.grid
+    moving = np.diff(g.cell_start[np.arange(g.n2 + 1) * g.n0 * g.n1])
+    assert np.all(sim.layer_pairs[moving == 0] == 0)
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)

@@ -30,8 +30,14 @@ Races: a destination in layer c2 writes to moving sources in layers c2..c2+reach
 in layers c2-reach..c2+reach. The layers are grouped into slabs at least 2 reach thick; even
 slabs run in parallel first, then odd slabs, so no two threads ever write the same particle
 (two slabs of one colour are separated by a whole slab of the other, 2 reach layers or more,
-and each writes at most reach layers beyond its own). Slabs are cut so that each holds about
-the same work, which keeps the threads balanced.
+and each writes at most reach layers beyond its own).
+
+Balance: numba splits a prange's iterations into one contiguous block per thread, whatever
+``numba.parallel_chunksize`` asks (measured with numba 0.68 on the omp and workqueue layers:
+docs/performance.md). So the loop runs over workers, not slabs: :func:`assign_slabs` hands each
+thread its own list of slabs of one colour, the largest first to the least loaded (LPT), by
+the work each slab did in the previous evaluation (:func:`layer_work`: its pairs, counted per
+layer by the loop itself, and a scan cost per moving particle).
 
 Kinds: buffer particles act on others but take no rates (their motion is prescribed), walls
 take only the continuity rate; both are enforced by :func:`finish_rates`.
@@ -49,26 +55,40 @@ from .equations import (ETA2_COEF, larger, monaghan_viscosity, tensile_coefficie
 from .kernels import grad_factor, kernel_value
 from .state import BUFFER, FLUID, WALL
 
-#: Slabs of one colour handed to a thread at a time (numba's parallel chunk size): each thread
-#: takes the next slab when it is done with its own, instead of a fixed half of them. The
-#: work of a slab is only estimated (moving particles; one near walls or in spray costs more
-#: or less), and with the static split one thread could get the empty end of a tank: on the
-#: bench scene at 0.1 s (water in a third of the layers) the static split would keep two
-#: threads 58% busy, this 92% (per-slab costs timed one by one, docs/performance.md).
-SLABS_PER_CHUNK = 1
+#: The cost of one moving destination's candidate scan, in pairs: in the developed 4.5 mm bend a
+#: destination scans about 100 candidates for 15 pairs, and the scan alone took a sixth of the
+#: loop (docs/performance.md, 2026-12-18), so 100 candidates cost about what 3 pairs do.
+SCAN_COST_IN_PAIRS = 3.0
 
 
-def plan_slabs(cell_start: np.ndarray, layer_cells: int, n_layers: int, reach: int, n_threads: int) -> np.ndarray:
+def layer_work(cell_start: np.ndarray, layer_cells: int, n_layers: int, layer_pairs=None) -> np.ndarray:
+    """Estimated cost of each cell layer as a destination, in pairs.
+
+    ``layer_pairs`` are the pairs the loop found per destination layer in its last evaluation
+    (:func:`symmetric_rates`); the flow moves less than a cell per step, so they predict the
+    next evaluation's well. Each moving particle adds its scan (SCAN_COST_IN_PAIRS). Without
+    counts (the first step), the moving particles alone.
+    """
+    bounds = np.arange(n_layers + 1) * layer_cells
+    work = SCAN_COST_IN_PAIRS * np.diff(cell_start[bounds]).astype(np.float64)
+    if layer_pairs is not None:
+        work += layer_pairs
+    return work
+
+
+def plan_slabs(cell_start: np.ndarray, layer_cells: int, n_layers: int, reach: int, n_threads: int,
+               work: np.ndarray | None = None) -> np.ndarray:
     """Slab boundaries (layer indices, first 0, last n_layers) of about equal work.
 
     Each slab is at least 2 ``reach`` layers thick (the race argument in the module docstring);
-    aims at 4 slabs per thread per colour, which the threads take one at a time
-    (SLABS_PER_CHUNK). The work of a layer is its moving particles: walls are no destinations,
-    and a wall far from water costs nothing.
+    aims at 4 slabs per thread per colour, so that :func:`assign_slabs` has pieces to balance.
+    ``work`` is the cost of each layer (:func:`layer_work`; default: its moving particles, as
+    walls are no destinations and a wall far from water costs nothing).
     """
     thickness = 2 * max(reach, 1)
-    bounds = np.arange(n_layers + 1) * layer_cells
-    work = np.cumsum(np.diff(cell_start[bounds]).astype(np.float64))
+    if work is None:
+        work = layer_work(cell_start, layer_cells, n_layers)
+    work = np.cumsum(work)
     total = work[-1] if n_layers else 0.0
     n_slabs = max(1, min(n_layers // thickness, 8 * n_threads))
     edges = [0]
@@ -82,16 +102,44 @@ def plan_slabs(cell_start: np.ndarray, layer_cells: int, n_layers: int, reach: i
     return np.asarray(edges, dtype=np.int64)
 
 
+def assign_slabs(edges: np.ndarray, work: np.ndarray, n_threads: int) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """Each thread's slabs, per colour: ((worker_start, slab_order) of colour 0, of colour 1).
+
+    Worker w takes the slabs ``slab_order[worker_start[w]:worker_start[w + 1]]``. Longest
+    processing time first: the slabs of a colour, largest ``work`` (per layer, summed over the
+    slab) first, each to the worker with the least work so far, which leaves the threads at most
+    one slab apart.
+    """
+    n_workers = max(1, int(n_threads))
+    cumulative = np.concatenate([[0.0], np.cumsum(work)])
+    slab_work = cumulative[edges[1:]] - cumulative[edges[:-1]]
+    schedule = []
+    for colour in (0, 1):
+        slabs = np.arange(colour, len(edges) - 1, 2)
+        loads = np.zeros(n_workers)
+        owner = np.empty(len(slabs), dtype=np.int64)
+        for k in np.argsort(-slab_work[slabs], kind="stable"):
+            w = int(np.argmin(loads))
+            owner[k] = w
+            loads[w] += slab_work[slabs[k]]
+        by_worker = np.argsort(owner, kind="stable")
+        starts = np.searchsorted(owner[by_worker], np.arange(n_workers + 1)).astype(np.int64)
+        schedule.append((starts, slabs[by_worker].astype(np.int64)))
+    return tuple(schedule)
+
+
 @njit(parallel=True, fastmath=True, cache=True)
 def symmetric_rates(
-    slab_edges, colour, x, y, z, vx, vy, vz, rho, mass, kind, p_over_rho2, sound,
+    slab_edges, worker_start, slab_order, x, y, z, vx, vy, vz, rho, mass, kind, p_over_rho2, sound,
     cell, cell_start, near_walls, n0, n1, n2, reach, h, sigma, alpha, ax, ay, az, drho, visc_rate,
-    inv_w_dp, xsph_eps, xsph_dvx, xsph_dvy, xsph_dvz,
+    layer_pairs, inv_w_dp, xsph_eps, xsph_dvx, xsph_dvy, xsph_dvz,
 ):
-    """Accumulate the pair sums of the slabs of one colour (0: even slabs, 1: odd slabs).
+    """Accumulate the pair sums of the slabs of one colour, as :func:`assign_slabs` shares them
+    out: worker w takes slabs ``slab_order[worker_start[w]:worker_start[w + 1]]``.
 
     The accumulators must be zeroed before colour 0 (:func:`clear_rates`, and xsph_dv* with
-    :func:`clear_xsph` when given). Coordinates are in the grid's axis order. The options
+    :func:`clear_xsph` when given), and so must ``layer_pairs`` (int64, one per cell layer),
+    where each destination adds its count of contributions to its own layer's. Coordinates are in the grid's axis order. The options
     ``inv_w_dp``, ``xsph_eps`` and xsph_dv* are those of :func:`.equations.fluid_rates` (None
     = off, compiled out); XSPH takes fluid-fluid pairs only. ``alpha`` None is alpha = 0
     compiled out: the viscous term's division is then saved on every pair (the calibration runs
@@ -114,104 +162,106 @@ def symmetric_rates(
     ncells = layer * n2
     inv_n0 = 1.0 / n0
     inv_n1 = 1.0 / n1
-    n_slabs = slab_edges.shape[0] - 1
     n_pairs = 0
-    for k in prange((n_slabs - colour + 1) // 2):
-        slab = 2 * k + colour
-        first_layer, last_layer = slab_edges[slab], slab_edges[slab + 1]
+    for worker in prange(worker_start.shape[0] - 1):
         count = 0
-        for i in range(cell_start[first_layer * layer], cell_start[last_layer * layer]):
-            c = cell[i]
-            t = int((c + 0.5) * inv_n0)
-            c2 = int((t + 0.5) * inv_n1)
-            c0, c1 = c - t * n0, t - c2 * n1
-            x_first, x_last = max(c0 - reach, 0), min(c0 + reach, n0 - 1)
-            x_i, y_i, z_i = x[i], y[i], z[i]
-            vx_i, vy_i, vz_i = vx[i], vy[i], vz[i]
-            rho_i, p_i, c_i, m_i = rho[i], p_over_rho2[i], sound[i], mass[i]
-            r_i = tensile_coefficient(p_i)
-            buffer_i = kind[i] == BUFFER
-            fluid_i = kind[i] == FLUID
-            ax_i = 0.0
-            ay_i = 0.0
-            az_i = 0.0
-            drho_i = 0.0
-            visc_i = 0.0
-            xsph_x_i = 0.0
-            xsph_y_i = 0.0
-            xsph_z_i = 0.0
-            # sources: the moving particles of the forward half-shell, and the walls of the whole
-            # block when there are any near (see neighbours.cells_near_walls)
-            n_sources = 2 if near_walls[c] else 1
-            for source in range(n_sources):
-                offset = source * ncells
-                z_first = c2 if source == 0 else max(c2 - reach, 0)
-                for zc in range(z_first, min(c2 + reach, n2 - 1) + 1):
-                    for yc in range(max(c1 - reach, 0), min(c1 + reach, n1 - 1) + 1):
-                        if source == 0 and zc == c2 and yc < c1:
-                            continue
-                        row = offset + (zc * n1 + yc) * n0
-                        j_first = cell_start[row + x_first]
-                        if source == 0 and zc == c2 and yc == c1:  # own row: only what follows i
-                            j_first = i + 1
-                        for j in range(np.uint64(j_first), np.uint64(cell_start[row + x_last + 1])):
-                            dx = x_i - x[j]
-                            dy = y_i - y[j]
-                            dz = z_i - z[j]
-                            r2 = dx * dx + dy * dy + dz * dz
-                            if r2 >= support2 or r2 < tiny2:
+        for q in range(worker_start[worker], worker_start[worker + 1]):
+            slab = slab_order[q]
+            first_layer, last_layer = slab_edges[slab], slab_edges[slab + 1]
+            for i in range(cell_start[first_layer * layer], cell_start[last_layer * layer]):
+                c = cell[i]
+                t = int((c + 0.5) * inv_n0)
+                c2 = int((t + 0.5) * inv_n1)
+                c0, c1 = c - t * n0, t - c2 * n1
+                x_first, x_last = max(c0 - reach, 0), min(c0 + reach, n0 - 1)
+                x_i, y_i, z_i = x[i], y[i], z[i]
+                vx_i, vy_i, vz_i = vx[i], vy[i], vz[i]
+                rho_i, p_i, c_i, m_i = rho[i], p_over_rho2[i], sound[i], mass[i]
+                r_i = tensile_coefficient(p_i)
+                buffer_i = kind[i] == BUFFER
+                fluid_i = kind[i] == FLUID
+                ax_i = 0.0
+                ay_i = 0.0
+                az_i = 0.0
+                drho_i = 0.0
+                visc_i = 0.0
+                xsph_x_i = 0.0
+                xsph_y_i = 0.0
+                xsph_z_i = 0.0
+                # sources: the moving particles of the forward half-shell, and the walls of the whole
+                # block when there are any near (see neighbours.cells_near_walls)
+                n_sources = 2 if near_walls[c] else 1
+                count_before_i = count
+                for source in range(n_sources):
+                    offset = source * ncells
+                    z_first = c2 if source == 0 else max(c2 - reach, 0)
+                    for zc in range(z_first, min(c2 + reach, n2 - 1) + 1):
+                        for yc in range(max(c1 - reach, 0), min(c1 + reach, n1 - 1) + 1):
+                            if source == 0 and zc == c2 and yc < c1:
                                 continue
-                            buffer_j = kind[j] == BUFFER
-                            if buffer_i and buffer_j:
-                                continue
-                            count += 2 - int(buffer_i) - int(buffer_j)
-                            r = math.sqrt(r2)
-                            f = grad_factor(r, inv_h, sigma)
-                            dvx = vx_i - vx[j]
-                            dvy = vy_i - vy[j]
-                            dvz = vz_i - vz[j]
-                            v_dot_r = dvx * dx + dvy * dy + dvz * dz
-                            mu = h * v_dot_r / (r2 + eta2)
-                            pressure_viscous = p_i + p_over_rho2[j]
-                            if alpha is not None:  # artificial viscosity
-                                pressure_viscous += monaghan_viscosity(alpha, c_i, sound[j], rho_i, rho[j], mu)
-                            m_j = mass[j]
-                            if inv_w_dp is not None:  # tensile correction
-                                pressure_viscous += tensile_term(
-                                    kernel_value(r, inv_h, sigma), inv_w_dp, r_i,
-                                    tensile_coefficient(p_over_rho2[j]))
-                            if xsph_dvx is not None and fluid_i and kind[j] == FLUID:
-                                w = kernel_value(r, inv_h, sigma)
-                                s_xsph_i = xsph_factor(xsph_eps, m_j, w, rho_i, rho[j])
-                                xsph_x_i -= s_xsph_i * dvx
-                                xsph_y_i -= s_xsph_i * dvy
-                                xsph_z_i -= s_xsph_i * dvz
-                                s_xsph_j = xsph_factor(xsph_eps, m_i, w, rho_i, rho[j])
-                                xsph_dvx[j] += s_xsph_j * dvx
-                                xsph_dvy[j] += s_xsph_j * dvy
-                                xsph_dvz[j] += s_xsph_j * dvz
-                            s_j = m_i * pressure_viscous * f
-                            ax[j] += s_j * dx
-                            ay[j] += s_j * dy
-                            az[j] += s_j * dz
-                            drho[j] += m_i * v_dot_r * f
-                            drho_i += m_j * v_dot_r * f
-                            s_i = m_j * pressure_viscous * f
-                            ax_i -= s_i * dx
-                            ay_i -= s_i * dy
-                            az_i -= s_i * dz
-                            abs_mu = abs(mu)
-                            visc_i = larger(visc_i, abs_mu)
-                            visc_rate[j] = larger(visc_rate[j], abs_mu)
-            ax[i] += ax_i
-            ay[i] += ay_i
-            az[i] += az_i
-            drho[i] += drho_i
-            visc_rate[i] = max(visc_rate[i], visc_i)
-            if xsph_dvx is not None and fluid_i:
-                xsph_dvx[i] += xsph_x_i
-                xsph_dvy[i] += xsph_y_i
-                xsph_dvz[i] += xsph_z_i
+                            row = offset + (zc * n1 + yc) * n0
+                            j_first = cell_start[row + x_first]
+                            if source == 0 and zc == c2 and yc == c1:  # own row: only what follows i
+                                j_first = i + 1
+                            for j in range(np.uint64(j_first), np.uint64(cell_start[row + x_last + 1])):
+                                dx = x_i - x[j]
+                                dy = y_i - y[j]
+                                dz = z_i - z[j]
+                                r2 = dx * dx + dy * dy + dz * dz
+                                if r2 >= support2 or r2 < tiny2:
+                                    continue
+                                buffer_j = kind[j] == BUFFER
+                                if buffer_i and buffer_j:
+                                    continue
+                                count += 2 - int(buffer_i) - int(buffer_j)
+                                r = math.sqrt(r2)
+                                f = grad_factor(r, inv_h, sigma)
+                                dvx = vx_i - vx[j]
+                                dvy = vy_i - vy[j]
+                                dvz = vz_i - vz[j]
+                                v_dot_r = dvx * dx + dvy * dy + dvz * dz
+                                mu = h * v_dot_r / (r2 + eta2)
+                                pressure_viscous = p_i + p_over_rho2[j]
+                                if alpha is not None:  # artificial viscosity
+                                    pressure_viscous += monaghan_viscosity(alpha, c_i, sound[j], rho_i, rho[j], mu)
+                                m_j = mass[j]
+                                if inv_w_dp is not None:  # tensile correction
+                                    pressure_viscous += tensile_term(
+                                        kernel_value(r, inv_h, sigma), inv_w_dp, r_i,
+                                        tensile_coefficient(p_over_rho2[j]))
+                                if xsph_dvx is not None and fluid_i and kind[j] == FLUID:
+                                    w = kernel_value(r, inv_h, sigma)
+                                    s_xsph_i = xsph_factor(xsph_eps, m_j, w, rho_i, rho[j])
+                                    xsph_x_i -= s_xsph_i * dvx
+                                    xsph_y_i -= s_xsph_i * dvy
+                                    xsph_z_i -= s_xsph_i * dvz
+                                    s_xsph_j = xsph_factor(xsph_eps, m_i, w, rho_i, rho[j])
+                                    xsph_dvx[j] += s_xsph_j * dvx
+                                    xsph_dvy[j] += s_xsph_j * dvy
+                                    xsph_dvz[j] += s_xsph_j * dvz
+                                s_j = m_i * pressure_viscous * f
+                                ax[j] += s_j * dx
+                                ay[j] += s_j * dy
+                                az[j] += s_j * dz
+                                drho[j] += m_i * v_dot_r * f
+                                drho_i += m_j * v_dot_r * f
+                                s_i = m_j * pressure_viscous * f
+                                ax_i -= s_i * dx
+                                ay_i -= s_i * dy
+                                az_i -= s_i * dz
+                                abs_mu = abs(mu)
+                                visc_i = larger(visc_i, abs_mu)
+                                visc_rate[j] = larger(visc_rate[j], abs_mu)
+                ax[i] += ax_i
+                ay[i] += ay_i
+                az[i] += az_i
+                drho[i] += drho_i
+                visc_rate[i] = max(visc_rate[i], visc_i)
+                layer_pairs[c2] += count - count_before_i
+                if xsph_dvx is not None and fluid_i:
+                    xsph_dvx[i] += xsph_x_i
+                    xsph_dvy[i] += xsph_y_i
+                    xsph_dvz[i] += xsph_z_i
         n_pairs += count
     return n_pairs
 

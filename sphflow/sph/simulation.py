@@ -19,7 +19,7 @@ from .equations import fluid_rates, shepard_density, wall_continuity
 from .integrator import corrector_and_final, predictor, remove_lost_fluid, save_state, time_step
 from .kernels import kernel_sigma, kernel_value
 from .neighbours import CELLS_PER_SUPPORT, CellGrid, sort_by_cell
-from .pair_loop import SLABS_PER_CHUNK, clear_rates, clear_xsph, finish_rates, plan_slabs, symmetric_rates
+from .pair_loop import assign_slabs, clear_rates, clear_xsph, finish_rates, layer_work, plan_slabs, symmetric_rates
 from .state import FLUID, ParticleState
 
 
@@ -100,14 +100,21 @@ class Simulation:
     # ------------------------------------------------------------------ one step
 
     def _sort(self) -> None:
-        """Reorder by cell, then cut the slabs of the symmetric pair loop for this step.
+        """Reorder by cell, then cut the slabs of the symmetric pair loop for this step and
+        share them out among the threads, by the pairs each layer had in the last evaluation.
 
         The plan only balances the threads: any plan is race-free (its slabs are thick enough
         whatever the particles do), so both force evaluations of a step share it.
         """
         g = self.grid
         sort_by_cell(self.state, g, self._lap if self.phase_seconds is not None else None)
-        self.slabs = plan_slabs(g.cell_start, g.n0 * g.n1, g.n2, g.reach, numba.get_num_threads())
+        pairs = getattr(self, "layer_pairs", None)  # absent in checkpoints of older versions
+        if pairs is None or len(pairs) != g.n2:
+            pairs = self.layer_pairs = np.zeros(g.n2, dtype=np.int64)
+        threads = numba.get_num_threads()
+        work = layer_work(g.cell_start, g.n0 * g.n1, g.n2, pairs)
+        self.slabs = plan_slabs(g.cell_start, g.n0 * g.n1, g.n2, g.reach, threads, work)
+        self.slab_schedule = assign_slabs(self.slabs, work, threads)
         self._lap("sort: slab plan")
 
     def _rates(self) -> None:
@@ -135,14 +142,14 @@ class Simulation:
         if self.xsph:
             clear_xsph(s.n_active, s.xsph_dvx, s.xsph_dvy, s.xsph_dvz)
         self._lap("rates: clear and finish")
-        with numba.parallel_chunksize(SLABS_PER_CHUNK):  # threads take slabs as they finish
-            for colour in (0, 1):
-                self.pair_interactions += symmetric_rates(
-                    self.slabs, colour, *xyz, *v, s.rho, s.mass, s.kind, s.p_over_rho2, s.sound,
-                    s.cell, g.cell_start, g.near_walls, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma,
-                    n.alpha if n.alpha != 0.0 else None,
-                    *a, s.drho, s.visc_rate, *options,
-                )
+        self.layer_pairs[:] = 0
+        for worker_start, slab_order in self.slab_schedule:  # colour 0, then colour 1
+            self.pair_interactions += symmetric_rates(
+                self.slabs, worker_start, slab_order, *xyz, *v, s.rho, s.mass, s.kind, s.p_over_rho2, s.sound,
+                s.cell, g.cell_start, g.near_walls, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma,
+                n.alpha if n.alpha != 0.0 else None,
+                *a, s.drho, s.visc_rate, self.layer_pairs, *options,
+            )
         self._lap("pair loop")
         finish_rates(s.n_active, s.kind, *a, s.drho, s.visc_rate, *self.gravity_grid)
         self._lap("rates: clear and finish")
