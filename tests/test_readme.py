@@ -8,7 +8,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
-DOCS = sorted((ROOT / "docs").glob("*.md"))
+#: What users read beside the README: the docs and the notes on the kept results and pipelines.
+DOCS = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "results" / "README.md", ROOT / "pipelines" / "README.md"]
 
 
 def _prose(text: str) -> str:

@@ -52,6 +52,21 @@ def test_a_shorter_window_stops_no_later_on_the_calibration_run():
     assert older.steady_from == own.steady_from and newer.stop == own.stop
 
 
+def test_an_earlier_earliest_stop_replays_the_runners_own_at_its_value_and_stops_no_later():
+    # The 4.5 mm calibration run stopped at its earliest stop (1.5 transits): replayed with the
+    # runner's own number of transits it gives back its results; with fewer, it stops sooner.
+    from sphflow.scenes.steady_watch import TRANSITS_BEFORE_STEADY
+
+    with xr.open_dataset(ROOT / "results/sensitivity_dp/runs/4d4cca515f7f.nc") as ds:
+        ds.load()
+    own, same = replay(ds, 0.2), replay(ds, 0.2, TRANSITS_BEFORE_STEADY)
+    for name in ("steady_from", "stop", "flow_class", "beta_crown", "beta_invert", "xi", "gauge_depth_mean"):
+        assert _same(getattr(same, name), getattr(own, name)), name
+    assert own.stop == pytest.approx(ds.attrs["simulated_time_s"], abs=0.011)
+    sooner = replay(ds, 0.2, 1.0)
+    assert sooner.stop < own.stop and sooner.flow_class == own.flow_class
+
+
 def test_first_steady_sample_is_the_detector_replayed():
     rng = np.random.default_rng(7)
     # a drift that dies out, plus noise, in 3 signals; the detector restarts at sample 30

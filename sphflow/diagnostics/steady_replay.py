@@ -1,4 +1,4 @@
-"""Replay a finished conduit run's steady-state detection with another window length.
+"""Replay a finished conduit run's steady-state detection with another window length or earliest stop.
 
 Steadiness is a function of the probe record alone: the same signals (the surface elevations of
 the gauge and bend sections and the gauge depth), the same tolerance, the same earliest stop and
@@ -94,7 +94,7 @@ class _Record:
     s: np.ndarray
 
     @classmethod
-    def of(cls, ds: xr.Dataset) -> "_Record":
+    def of(cls, ds: xr.Dataset, transits: float | None = None) -> "_Record":
         config = run_config(ds)
         t, scene = config.time, config.scene
         h0 = float(ds.attrs["h0"])
@@ -104,6 +104,8 @@ class _Record:
         watch = steady_watch_of(scene, config, scene.centreline, sections, mean_velocity)
         watched = watch.watched
         earliest_stop = watch.earliest_stop(t.min_time)
+        if transits is not None and not watch.filled_to_outflow:
+            earliest_stop = max(t.min_time, transits * watch.transit_time)
         missing = [name for name in REQUIRED if name not in ds.variables]
         if missing:
             raise ValueError(f"run {ds.attrs.get('run_id', '?')} has no {', '.join(missing)}: not a conduit run file")
@@ -153,9 +155,13 @@ def _replayed(record: _Record, window_s: float, end: int, steady: slice | None, 
                        float(found.gauge_mean), found.mean_surface)
 
 
-def replay(ds: xr.Dataset, window_s: float) -> ReplayedRun:
-    """The run's results had its steady window been ``window_s`` long."""
-    record = _Record.of(ds)
+def replay(ds: xr.Dataset, window_s: float, transits: float | None = None) -> ReplayedRun:
+    """The run's results had its steady window been ``window_s`` long, and, with ``transits``,
+    had the earliest stop been that many transits of the domain instead of
+    TRANSITS_BEFORE_STEADY (sphflow.scenes.steady_watch; time.min_time still holds; a run
+    filled to its outflow keeps its own rule). An earliest stop later than the run's own cannot
+    be replayed past the recorded stop."""
+    record = _Record.of(ds, transits)
     window = record.samples(window_s)
     k = record.steady_end(window)
     end = k if k is not None else len(record.arrays["time"])
