@@ -228,7 +228,7 @@ def test_slab_assignment_takes_each_slab_once_and_balances_the_threads():
     # Each colour's slabs go to the workers exactly once; LPT leaves the workers' loads at most
     # one slab apart. The profile of the bench at 0.2 s (docs/performance.md: slab costs falling
     # from the dense end of the tank to nothing) is the case the contiguous split numba makes of
-    # a prange got wrong: one thread had 5.4x the other's work.
+    # a prange got wrong: one thread had 5.7x the other's work.
     rng = np.random.default_rng(5)
     bench_like = np.array([1.91, 1.81, 1.91, 1.99, 1.90, 1.81, 1.62, 1.75, 1.69, 1.41, 0.99, 0.79, 0.57, 0.24,
                            0.02, 0.0, 0.0])
