@@ -140,9 +140,8 @@ def symmetric_rates(
     The accumulators must be zeroed before colour 0 (:func:`clear_rates`, and xsph_dv* with
     :func:`clear_xsph` when given), and so must ``layer_pairs`` (int64, one per cell layer),
     where each destination adds its count of contributions to its own layer's. Coordinates are
-    in the grid's axis order. The options
-    ``inv_w_dp``, ``xsph_eps`` and xsph_dv* are those of :func:`.equations.fluid_rates` (None
-    = off, compiled out); XSPH takes fluid-fluid pairs only. ``alpha`` None is alpha = 0
+    in the grid's axis order. The options ``inv_w_dp``, ``xsph_eps`` and xsph_dv* are those of
+    :func:`.equations.fluid_rates` (None = off, compiled out); XSPH takes fluid-fluid pairs only. ``alpha`` None is alpha = 0
     compiled out: the viscous term's division is then saved on every pair (the calibration runs
     have alpha = 0), and the sums are the same bit for bit. Returns the number of ordered i-j
     contributions within the support (a fluid-fluid pair counts 2, fluid-wall 2, fluid-buffer
