@@ -34,6 +34,7 @@ pytest.importorskip("numba_cuda", reason="numba-cuda is not installed (pip insta
 from sphflow.api import build_simulation  # noqa: E402
 from sphflow.config import NumericsConfig, RunConfig, TimeConfig  # noqa: E402
 from sphflow.scenes import DamBreak2D, HydrostaticTank  # noqa: E402
+from sphflow.sph.integrator import time_step  # noqa: E402
 from sphflow.sph.simulation import Simulation  # noqa: E402
 from sphflow.sph.state import FLUID, WALL  # noqa: E402
 
@@ -41,7 +42,8 @@ cuda_backend = pytest.importorskip("sphflow.sph.cuda_backend")
 
 TOL = 1e-10
 STATE = ("x", "y", "z", "vx", "vy", "vz", "rho")
-RATES = ("ax", "ay", "az", "drho", "visc_rate")
+STEP_RATES = ("ax", "ay", "az", "drho")  # what a step leaves on both backends
+RATES = STEP_RATES + ("visc_rate",)  # the gather loops' per-particle viscous rate too
 XSPH = ("xsph_dvx", "xsph_dvy", "xsph_dvz")
 
 
@@ -93,13 +95,17 @@ def compare_rates(cpu, gpu):
     n = g.n_active
     moving = g.kind[:n] != WALL
     keys = RATES + (XSPH if gpu.xsph else ())
+    dt_gpu = time_step(n, g.kind, g.ax, g.ay, g.az, g.sound, g.visc_rate, 0.0, gpu.h, gpu.numerics.courant)
     for loop in ("symmetric", "gather"):
         cpu.pair_loop = loop
         pairs_before = cpu.pair_interactions
-        cpu._rates()
+        cpu._rates(for_time_step=True)
         assert gpu.pair_interactions - before == cpu.pair_interactions - pairs_before > 0
+        assert_close(f"dt ({loop})", np.array([cpu._courant_dt()]), np.array([dt_gpu]))
         c = cpu.state
         for k in keys:
+            if k == "visc_rate" and loop == "symmetric":
+                continue  # the symmetric loop keeps only the time step's maximum (checked as dt)
             # walls take only drho; the CPU's gather loop leaves their other slots as they were
             rows = slice(None) if (k == "drho" or loop == "symmetric") else moving
             assert_close(f"{k} ({loop})", getattr(g, k)[:n][rows], getattr(c, k)[:n][rows])
@@ -112,7 +118,7 @@ def compare_states(cpu, gpu):
     assert_same_layout(cpu, gpu)
     c, g = cpu.state, gpu.state
     n = c.n_active
-    for k in STATE + RATES + (XSPH if gpu.xsph else ()):
+    for k in STATE + STEP_RATES + (XSPH if gpu.xsph else ()):  # dt through last_dt below
         assert_close(k, getattr(g, k)[:n], getattr(c, k)[:n])
     assert abs(gpu.time - cpu.time) <= TOL * cpu.time and abs(gpu.last_dt - cpu.last_dt) <= TOL * cpu.last_dt
     assert (gpu.steps, gpu.particle_steps, gpu.pair_interactions, gpu.lost_left_domain, gpu.lost_bad_density) == \

@@ -21,18 +21,22 @@ from sphflow.sph.neighbours import CellGrid
 from sphflow.sph.pair_loop import assign_slabs, plan_slabs
 from sphflow.sph.state import BUFFER, FLUID, WALL
 
-RATES = ("ax", "ay", "az", "drho", "visc_rate")
+RATES = ("ax", "ay", "az", "drho", "dt")
 XSPH = ("xsph_dvx", "xsph_dvy", "xsph_dvz")
 OPTIONS = {"tensile_correction": True, "xsph_epsilon": 0.5}
 
 
 def rates_of(sim, loop):
+    """One force evaluation's rates and the time step taken from it ("dt": the gather loop's
+    per-particle viscous rates against the symmetric loop's own maximum)."""
     sim.pair_loop = loop
     before = sim.pair_interactions
-    sim._rates()
+    sim._rates(for_time_step=True)
     n = sim.state.n_active
-    keys = RATES + (XSPH if sim.xsph else ())
-    return {k: getattr(sim.state, k)[:n].copy() for k in keys}, sim.pair_interactions - before
+    keys = RATES[:-1] + (XSPH if sim.xsph else ())
+    rates = {k: getattr(sim.state, k)[:n].copy() for k in keys}
+    rates["dt"] = np.array([sim._courant_dt()])
+    return rates, sim.pair_interactions - before
 
 
 def compare_loops(sim):
@@ -181,6 +185,44 @@ def test_skipping_wall_rows_far_from_walls_changes_no_rate(loop):
     assert not np.array_equal(skipping["drho"], blind["drho"])
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_time_step_signal_is_the_largest_over_all_pairs(seed):
+    """The symmetric loop's signal speed for dt, gathered per worker without a per-particle
+    array, is max over fluid k of c_k + max_j |h v_kj.r_kj / (r_kj^2 + eta^2)| over all pairs
+    within 2h (walls and buffer particles as j too), computed here over every pair with numpy;
+    round-off allowed for the order of the sums in v_kj.r_kj. The fluid's densities and
+    velocities are scattered first (by 3%, so that c_k differs by about 9% between neighbours,
+    and by up to 1 m/s in each component), so that the largest pair is a fluid-fluid one (a
+    fluid-wall pair is always taken from the fluid's side) and as likely to have its larger c_k
+    at the source as at the destination."""
+    config = RunConfig(
+        scene=PipeBend(upstream_length=0.3, downstream_length=0.2, gauge_distance=0.1),
+        numerics=NumericsConfig(dp=0.015), time=TimeConfig(t_end=0.1, stop_when_steady=False),
+    )
+    sim = stepped(config, 30)
+    s, n, h = sim.state, sim.state.n_active, sim.h
+    fluid = np.flatnonzero(s.kind[:n] == FLUID)
+    rng = np.random.default_rng(seed)
+    s.rho[fluid] *= 1.0 + 0.03 * rng.uniform(-1.0, 1.0, len(fluid))
+    for v in (s.vx, s.vy, s.vz):
+        v[fluid] += rng.uniform(-1.0, 1.0, len(fluid))
+    sim.pair_loop = "symmetric"
+    sim._rates(for_time_step=True)
+    xyz = np.stack([s.x[:n], s.y[:n], s.z[:n]], axis=1)
+    vel = np.stack([s.vx[:n], s.vy[:n], s.vz[:n]], axis=1)
+    sound = s.sound[:n]
+    largest = sound[fluid].max()
+    for start in range(0, len(fluid), 512):
+        k = fluid[start:start + 512]
+        dx = xyz[k, None, :] - xyz[None, :, :]
+        r2 = (dx**2).sum(axis=2)
+        close = (r2 < 4.0 * h * h) & (r2 >= 1e-12 * h * h)
+        mu = h * np.abs(((vel[k, None, :] - vel[None, :, :]) * dx).sum(axis=2)) / (r2 + 0.01 * h * h)
+        largest = max(largest, (sound[k, None] + np.where(close, mu, 0.0)).max())
+    assert largest > sound[fluid].max()  # the viscous term decides here, not the sound speed alone
+    assert abs(sim.signal_speed.max() - largest) <= 1e-13 * largest
+
+
 def _brute_force_pair_count(sim) -> int:
     """The ordered i-j contributions within 2h that a pair loop reports, counted over all pairs:
     a fluid particle takes every neighbour's, a wall takes those of moving (fluid and buffer)
@@ -220,7 +262,7 @@ def test_both_cell_grids_find_every_pair_within_the_support(reach):
     (first, pid_a), (second, pid_b) = rates[reach], rates[3 - reach]
     order_a, order_b = np.argsort(pid_a), np.argsort(pid_b)
     for k in first:
-        a, b = first[k][order_a], second[k][order_b]
+        a, b = (first[k], second[k]) if k == "dt" else (first[k][order_a], second[k][order_b])
         assert np.abs(a - b).max() <= 1e-10 * np.abs(a).max(), k
 
 

@@ -24,7 +24,7 @@ from sphflow.scenes import DamBreakObstacle, PipeBend
 from sphflow.sph.kernels import grad_factor, kernel_sigma, kernel_value
 from sphflow.sph.pair_loop import plan_slabs
 
-RATES = ("ax", "ay", "az", "drho", "visc_rate")
+RATES = ("ax", "ay", "az", "drho")
 
 
 def stepped(config, steps):
@@ -35,9 +35,10 @@ def stepped(config, steps):
 
 
 def rates_by_pid(sim):
-    """Every active particle's rates from one force evaluation, indexed by particle id."""
+    """Every active particle's rates from one force evaluation, indexed by particle id, and the
+    time step taken from it ("dt")."""
     before = sim.pair_interactions
-    sim._rates()
+    sim._rates(for_time_step=True)
     s = sim.state
     n = s.n_active
     out = {}
@@ -45,6 +46,7 @@ def rates_by_pid(sim):
         a = np.full(s.n_total, np.nan)
         a[s.pid[:n]] = getattr(s, k)[:n]
         out[k] = a
+    out["dt"] = np.array([sim._courant_dt()])
     return out, sim.pair_interactions - before
 
 
@@ -73,7 +75,7 @@ def test_rates_do_not_depend_on_the_particle_order(threads):
         shuffle_active(sim, seed)
         rates, pairs_shuffled = rates_by_pid(sim)
         assert pairs_shuffled == pairs > 0
-        for k in RATES:
+        for k in RATES + ("dt",):
             active = ~np.isnan(reference[k])
             scale = np.abs(reference[k][active]).max()
             assert np.abs(rates[k][active] - reference[k][active]).max() <= 1e-12 * scale, (k, seed)
@@ -186,12 +188,13 @@ def test_alpha_zero_compiled_out_changes_no_bit():
     a = g.in_grid_order((s.ax, s.ay, s.az))
     results = []
     for alpha in (0.0, None):
-        clear_rates(s.n_active, *a, s.drho, s.visc_rate)
+        clear_rates(s.n_active, *a, s.drho)
+        signal = np.zeros(numba.get_num_threads())
         pairs = sum(symmetric_rates(
             sim.slabs, *workers, *g.in_grid_order((s.x, s.y, s.z)), *g.in_grid_order((s.vx, s.vy, s.vz)), s.rho,
             s.mass, s.kind, s.p_over_rho2, s.sound, s.cell, g.cell_start, g.near_walls, g.n0, g.n1, g.n2, g.reach,
-            sim.h, sim.sigma, alpha, *a, s.drho, s.visc_rate, np.zeros(g.n2, dtype=np.int64), None, 0.0, None, None,
+            sim.h, sim.sigma, alpha, *a, s.drho, signal, np.zeros(g.n2, dtype=np.int64), None, 0.0, None, None,
             None) for workers in sim.slab_schedule)
-        results.append((pairs, np.concatenate([x[: s.n_active].copy() for x in (*a, s.drho, s.visc_rate)])))
+        results.append((pairs, np.concatenate([x[: s.n_active].copy() for x in (*a, s.drho, signal)])))
     assert results[0][0] == results[1][0] > 0
     assert np.array_equal(results[0][1], results[1][1])

@@ -79,14 +79,27 @@ def particle_time_steps(i, kind, ax, ay, az, sound, visc_rate, h):
 
 
 @njit(cache=True)
-def time_step(n, kind, ax, ay, az, sound, visc_rate, h, courant):
-    """Courant-limited dt from the force and the sound-speed/viscous criteria."""
+def time_step(n, kind, ax, ay, az, sound, visc_rate, signal_speed, h, courant):
+    """Courant-limited dt from the force criterion and the sound-speed/viscous one,
+    courant min(min_k sqrt(h / |a_k|), h / max_k (c_k + max_j |mu_kj|)) over fluid k.
+
+    The symmetric pair loop gathers the largest c_k + |mu_kj| over its pairs itself
+    (``signal_speed``, with ``visc_rate`` None); the gather loop gives each particle's
+    max_j |mu_kj| (``visc_rate``, with ``signal_speed`` 0). A fluid particle without pairs still
+    limits dt by its own c_k. h / max_k x_k is min_k h / x_k bit for bit (rounded division is
+    monotonic), so both give the dt of :func:`particle_time_steps`.
+    """
     dt_force = math.inf
-    dt_sound = math.inf
+    signal = signal_speed
     for i in range(n):
-        force_i, sound_i = particle_time_steps(i, kind, ax, ay, az, sound, visc_rate, h)
-        dt_force = min(dt_force, force_i)
-        dt_sound = min(dt_sound, sound_i)
+        if kind[i] != FLUID:
+            continue
+        a2 = ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]
+        if a2 > 0.0:
+            dt_force = min(dt_force, math.sqrt(h / math.sqrt(a2)))
+        signal_i = sound[i] if visc_rate is None else sound[i] + visc_rate[i]
+        signal = max(signal, signal_i)
+    dt_sound = h / signal if signal > 0.0 else math.inf
     return courant * min(dt_force, dt_sound)
 
 

@@ -131,7 +131,7 @@ def assign_slabs(edges: np.ndarray, work: np.ndarray, n_threads: int) -> tuple[t
 @njit(parallel=True, fastmath=True, cache=True)
 def symmetric_rates(
     slab_edges, worker_start, slab_order, x, y, z, vx, vy, vz, rho, mass, kind, p_over_rho2, sound,
-    cell, cell_start, near_walls, n0, n1, n2, reach, h, sigma, alpha, ax, ay, az, drho, visc_rate,
+    cell, cell_start, near_walls, n0, n1, n2, reach, h, sigma, alpha, ax, ay, az, drho, signal_speed,
     layer_pairs, inv_w_dp, xsph_eps, xsph_dvx, xsph_dvy, xsph_dvz,
 ):
     """Accumulate the pair sums of the slabs of one colour, as :func:`assign_slabs` shares them
@@ -143,7 +143,18 @@ def symmetric_rates(
     in the grid's axis order. The options ``inv_w_dp``, ``xsph_eps`` and xsph_dv* are those of
     :func:`.equations.fluid_rates` (None = off, compiled out); XSPH takes fluid-fluid pairs only. ``alpha`` None is alpha = 0
     compiled out: the viscous term's division is then saved on every pair (the calibration runs
-    have alpha = 0), and the sums are the same bit for bit. Returns the number of ordered i-j
+    have alpha = 0), and the sums are the same bit for bit.
+
+    ``signal_speed`` (float64, one per worker, or None when no time step is taken from this
+    evaluation, as in the corrector's) gathers the time step's signal speed: worker w raises
+    ``signal_speed[w]`` to the largest c_k + |mu_kj| over its pairs with a fluid end k, where
+    mu_kj = h v_kj.r_kj / (r_kj^2 + eta^2) (see :func:`.integrator.time_step`); a fluid-fluid
+    pair counts for the end of larger c. It replaces the gather loop's per-particle
+    ``visc_rate``, so that no pair writes a maximum to its source, and with None the corrector's
+    evaluation computes no mu at all. The largest c_k + max_j |mu_kj| over fluid k is the same
+    number, bit for bit, whichever way it is gathered (rounded sums are monotonic).
+
+    Returns the number of ordered i-j
     contributions within the support (a fluid-fluid pair counts 2, fluid-wall 2, fluid-buffer
     and wall-buffer 1), the count a gather loop over the same pairs makes.
 
@@ -165,6 +176,7 @@ def symmetric_rates(
     n_pairs = 0
     for worker in prange(worker_start.shape[0] - 1):
         count = 0
+        signal = signal_speed[worker] if signal_speed is not None else 0.0
         for q in range(worker_start[worker], worker_start[worker + 1]):
             slab = slab_order[q]
             first_layer, last_layer = slab_edges[slab], slab_edges[slab + 1]
@@ -180,11 +192,11 @@ def symmetric_rates(
                 r_i = tensile_coefficient(p_i)
                 buffer_i = kind[i] == BUFFER
                 fluid_i = kind[i] == FLUID
+                signal_c_i = c_i if fluid_i else -1.0  # sound speeds are positive: -1 marks "not fluid"
                 ax_i = 0.0
                 ay_i = 0.0
                 az_i = 0.0
                 drho_i = 0.0
-                visc_i = 0.0
                 xsph_x_i = 0.0
                 xsph_y_i = 0.0
                 xsph_z_i = 0.0
@@ -220,9 +232,9 @@ def symmetric_rates(
                                 dvy = vy_i - vy[j]
                                 dvz = vz_i - vz[j]
                                 v_dot_r = dvx * dx + dvy * dy + dvz * dz
-                                mu = h * v_dot_r / (r2 + eta2)
                                 pressure_viscous = p_i + p_over_rho2[j]
                                 if alpha is not None:  # artificial viscosity
+                                    mu = h * v_dot_r / (r2 + eta2)
                                     pressure_viscous += monaghan_viscosity(alpha, c_i, sound[j], rho_i, rho[j], mu)
                                 m_j = mass[j]
                                 if inv_w_dp is not None:  # tensile correction
@@ -249,32 +261,33 @@ def symmetric_rates(
                                 ax_i -= s_i * dx
                                 ay_i -= s_i * dy
                                 az_i -= s_i * dz
-                                abs_mu = abs(mu)
-                                visc_i = larger(visc_i, abs_mu)
-                                visc_rate[j] = larger(visc_rate[j], abs_mu)
+                                if signal_speed is not None:
+                                    c_k = larger(signal_c_i, sound[j] if kind[j] == FLUID else -1.0)
+                                    signal_k = c_k + abs(h * v_dot_r) / (r2 + eta2)
+                                    signal = signal_k if (c_k > 0.0 and signal_k > signal) else signal
                 ax[i] += ax_i
                 ay[i] += ay_i
                 az[i] += az_i
                 drho[i] += drho_i
-                visc_rate[i] = max(visc_rate[i], visc_i)
                 layer_pairs[c2] += count - count_before_i
                 if xsph_dvx is not None and fluid_i:
                     xsph_dvx[i] += xsph_x_i
                     xsph_dvy[i] += xsph_y_i
                     xsph_dvz[i] += xsph_z_i
         n_pairs += count
+        if signal_speed is not None:
+            signal_speed[worker] = signal
     return n_pairs
 
 
 @njit(parallel=True, cache=True)
-def clear_rates(n, ax, ay, az, drho, visc_rate):
+def clear_rates(n, ax, ay, az, drho):
     """Zero the accumulators of the first n particles."""
     for i in prange(n):
         ax[i] = 0.0
         ay[i] = 0.0
         az[i] = 0.0
         drho[i] = 0.0
-        visc_rate[i] = 0.0
 
 
 @njit(parallel=True, cache=True)
@@ -287,7 +300,7 @@ def clear_xsph(n, xsph_dvx, xsph_dvy, xsph_dvz):
 
 
 @njit(parallel=True, cache=True)
-def finish_rates(n, kind, ax, ay, az, drho, visc_rate, g0, g1, g2):
+def finish_rates(n, kind, ax, ay, az, drho, g0, g1, g2):
     """Add the body force to fluid; zero what buffer particles and walls must not take.
 
     (g0, g1, g2) is the gravity acceleration in the grid's axis order [m/s^2].
@@ -302,10 +315,8 @@ def finish_rates(n, kind, ax, ay, az, drho, visc_rate, g0, g1, g2):
             ax[i] = 0.0
             ay[i] = 0.0
             az[i] = 0.0
-            visc_rate[i] = 0.0
         else:
             ax[i] = 0.0
             ay[i] = 0.0
             az[i] = 0.0
             drho[i] = 0.0
-            visc_rate[i] = 0.0

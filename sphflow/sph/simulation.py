@@ -117,7 +117,9 @@ class Simulation:
         self.slab_schedule = assign_slabs(self.slabs, work, threads)
         self._lap("sort: slab plan")
 
-    def _rates(self) -> None:
+    def _rates(self, for_time_step: bool = False) -> None:
+        """Evaluate the rates; ``for_time_step`` also gathers what the time step needs
+        (:meth:`_courant_dt`), only in the predictor's evaluation, which sets dt."""
         s, g, f, n = self.state, self.grid, self.fluid, self.numerics
         pressure_terms(s.n_active, s.rho, f.rho0, f.tait_b, f.gamma, f.sound_speed, s.p_over_rho2, s.sound)
         self._lap("equation of state")
@@ -138,20 +140,23 @@ class Simulation:
             )
             self._lap("pair loop")
             return
-        clear_rates(s.n_active, *a, s.drho, s.visc_rate)
+        clear_rates(s.n_active, *a, s.drho)
         if self.xsph:
             clear_xsph(s.n_active, s.xsph_dvx, s.xsph_dvy, s.xsph_dvz)
         self._lap("rates: clear and finish")
         self.layer_pairs[:] = 0
+        signal = None
+        if for_time_step:
+            signal = self.signal_speed = np.zeros(max(len(ws) - 1 for ws, _ in self.slab_schedule))
         for worker_start, slab_order in self.slab_schedule:  # colour 0, then colour 1
             self.pair_interactions += symmetric_rates(
                 self.slabs, worker_start, slab_order, *xyz, *v, s.rho, s.mass, s.kind, s.p_over_rho2, s.sound,
                 s.cell, g.cell_start, g.near_walls, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma,
                 n.alpha if n.alpha != 0.0 else None,
-                *a, s.drho, s.visc_rate, self.layer_pairs, *options,
+                *a, s.drho, signal, self.layer_pairs, *options,
             )
         self._lap("pair loop")
-        finish_rates(s.n_active, s.kind, *a, s.drho, s.visc_rate, *self.gravity_grid)
+        finish_rates(s.n_active, s.kind, *a, s.drho, *self.gravity_grid)
         self._lap("rates: clear and finish")
 
     def _lap(self, phase: str) -> None:
@@ -193,8 +198,8 @@ class Simulation:
         self.particle_steps += n
         save_state(n, *self._args_state())
         self._lap("integration")
-        self._rates()
-        dt = time_step(n, s.kind, s.ax, s.ay, s.az, s.sound, s.visc_rate, self.h, self.numerics.courant)
+        self._rates(for_time_step=True)
+        dt = self._courant_dt()
         if not (dt > 0.0 and math.isfinite(dt)):
             if dt == math.inf:  # no fluid forces at all (e.g. only walls and buffer so far)
                 dt = self.numerics.courant * self.h / self.fluid.sound_speed
@@ -221,6 +226,14 @@ class Simulation:
         self._lap("open boundaries and hooks")
         self.wall_seconds += _time.perf_counter() - t0
         return dt
+
+    def _courant_dt(self) -> float:
+        """dt after the predictor's rates (:func:`.integrator.time_step`)."""
+        s, courant = self.state, self.numerics.courant
+        if self.pair_loop == "gather":
+            return time_step(s.n_active, s.kind, s.ax, s.ay, s.az, s.sound, s.visc_rate, 0.0, self.h, courant)
+        signal = float(self.signal_speed.max())
+        return time_step(s.n_active, s.kind, s.ax, s.ay, s.az, s.sound, None, signal, self.h, courant)
 
     def _remove_lost_fluid(self) -> None:
         s, lo, hi = self.state, self.grid.lo, self.grid.hi
