@@ -20,6 +20,7 @@ from __future__ import annotations
 import os
 import pickle
 import sys
+import threading
 from dataclasses import replace
 
 import numba
@@ -58,6 +59,42 @@ def short_switch_interval():
     sys.setswitchinterval(1e-4)
     yield
     sys.setswitchinterval(before)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def shared_arrays_allocated_once_per_block():
+    """The simulator's ``cuda.shared.array`` looks a block's array up by source line and, when it
+    finds none, allocates one with ``np.empty`` and stores it, without a lock. Two threads of a
+    block that both miss each allocate their own array, and the threads that keep the first one
+    then reduce over slots nobody wrote: uninitialised memory. Twice in two days one test here
+    failed under xdist and passed alone, the second time with an int64 overflow in
+    ``k_sum_into``'s shared-memory sum of int32 counts (every count is written, so only a slot of
+    the shared array can hold garbage). That race is the only cause found; it did not recur on
+    demand (2026-12-18: 1,600 launches of ``k_sum_into`` alone and 400 beside two busy processes
+    all summed right), so this is the fix of a likely cause, not a proven one. A real GPU has one
+    shared array per block, so the lock only gives the simulator the semantics the kernels are
+    written for; it changes nothing they compute."""
+    from numba.core import types
+    from numba.cuda.simulator.kernelapi import FakeCUDAShared
+    from numba.np import numpy_support
+
+    unlocked = FakeCUDAShared.array
+    lock = threading.Lock()
+
+    def array(self, shape, dtype, alignment=None):
+        if shape == 0 or alignment is not None:  # dynamic shared memory, or the simulator's error
+            return unlocked(self, shape, dtype, alignment)
+        caller = sys._getframe(1)  # the simulator's key: the kernel's file and line
+        key = (caller.f_code.co_filename, caller.f_lineno)
+        with lock:
+            if key not in self._allocations:
+                as_numpy = numpy_support.as_dtype(dtype) if isinstance(dtype, types.Type) else dtype
+                self._allocations[key] = np.empty(shape, as_numpy)
+            return self._allocations[key]
+
+    FakeCUDAShared.array = array
+    yield
+    FakeCUDAShared.array = unlocked
 
 
 def pair(config: RunConfig):
