@@ -634,7 +634,9 @@ class CudaSimulation(Simulation):
             self._near_walls_count = walls
         self.slabs = None  # the symmetric loop's plan: not used here
 
-    def _rates(self) -> None:
+    def _rates(self, for_time_step: bool = False) -> None:
+        """Both evaluations compute the per-particle ``visc_rate`` that :meth:`_time_step` reduces,
+        so ``for_time_step`` (:meth:`Simulation._rates`) changes nothing here."""
         self._ensure_device()
         self._device_newer = True
         d, g, f, n = self._d, self.grid, self.fluid, self.numerics
