@@ -66,16 +66,19 @@ def save_state(n, x, y, z, vx, vy, vz, rho, x_n, y_n, z_n, vx_n, vy_n, vz_n, rho
 
 
 @njit(cache=True, inline="always")
+def force_time_step(i, ax, ay, az, h):
+    """Particle i's force limit sqrt(h / |a_i|) before the Courant factor; inf without force."""
+    a2 = ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]
+    return math.sqrt(h / math.sqrt(a2)) if a2 > 0.0 else math.inf
+
+
+@njit(cache=True, inline="always")
 def particle_time_steps(i, kind, ax, ay, az, sound, visc_rate, h):
     """Particle i's (force, sound/viscous) time-step limits before the Courant factor; inf for
     a particle that is not fluid, and for the force limit of a fluid particle without force."""
     if kind[i] != FLUID:
         return math.inf, math.inf
-    dt_force = math.inf
-    a2 = ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]
-    if a2 > 0.0:
-        dt_force = math.sqrt(h / math.sqrt(a2))
-    return dt_force, h / (sound[i] + visc_rate[i])
+    return force_time_step(i, ax, ay, az, h), h / (sound[i] + visc_rate[i])
 
 
 @njit(cache=True)
@@ -94,9 +97,7 @@ def time_step(n, kind, ax, ay, az, sound, visc_rate, signal_speed, h, courant):
     for i in range(n):
         if kind[i] != FLUID:
             continue
-        a2 = ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]
-        if a2 > 0.0:
-            dt_force = min(dt_force, math.sqrt(h / math.sqrt(a2)))
+        dt_force = min(dt_force, force_time_step(i, ax, ay, az, h))
         signal_i = sound[i] if visc_rate is None else sound[i] + visc_rate[i]
         signal = max(signal, signal_i)
     dt_sound = h / signal if signal > 0.0 else math.inf
