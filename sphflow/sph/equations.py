@@ -303,7 +303,6 @@ def shepard_particle(i, x, y, z, rho, mass, kind, cell, cell_start, ncx, ncy, nc
         rho_new[i] = rho[i]
         return
     inv_h = 1.0 / h
-    support2 = 4.0 * h * h
     w_self = kernel_value(0.0, inv_h, sigma)
     x_i, y_i, z_i = x[i], y[i], z[i]
     numerator = mass[i] * w_self
@@ -312,22 +311,24 @@ def shepard_particle(i, x, y, z, rho, mass, kind, cell, cell_start, ncx, ncy, nc
     for zc in range(z_first, z_last + 1):
         for yc in range(y_first, y_last + 1):
             row = (zc * ncy + yc) * ncx  # moving ranges only: walls are not sources here
+            # no branch in the row, so that the compiler can vectorise it (docs/performance.md):
+            # every candidate is weighed, W = 0 outside the support; i itself (counted above)
+            # and particles removed this step (GONE, not yet sorted out, their density may be
+            # NaN) are selected out, weight and density both, as 0 * NaN would not be 0
             for j in range(cell_start[row + x_first], cell_start[row + x_last + 1]):
-                if j == i or kind[j] == GONE:  # removed this step, not yet sorted out
-                    continue
                 dx = x_i - x[j]
                 dy = y_i - y[j]
                 dz = z_i - z[j]
-                r2 = dx * dx + dy * dy + dz * dz
-                if r2 >= support2:
-                    continue
-                w = kernel_value(math.sqrt(r2), inv_h, sigma)
+                source = (j != i) & (kind[j] != GONE)
+                w = kernel_value(math.sqrt(dx * dx + dy * dy + dz * dz), inv_h, sigma)
+                w = w if source else 0.0
+                rho_j = rho[j] if source else 1.0
                 numerator += mass[j] * w
-                denominator += mass[j] / rho[j] * w
+                denominator += mass[j] / rho_j * w
     rho_new[i] = numerator / denominator
 
 
-@njit(parallel=True, fastmath=True, cache=True)
+@njit(parallel=True, fastmath=True, error_model="numpy", cache=True)
 def shepard_density(
     n_active, x, y, z, rho, mass, kind, cell, cell_start, ncx, ncy, ncz, reach, h, sigma, rho_new
 ):

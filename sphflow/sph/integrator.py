@@ -81,7 +81,7 @@ def particle_time_steps(i, kind, ax, ay, az, sound, visc_rate, h):
     return force_time_step(i, ax, ay, az, h), h / (sound[i] + visc_rate[i])
 
 
-@njit(cache=True)
+@njit(parallel=True, cache=True)
 def time_step(n, kind, ax, ay, az, sound, visc_rate, signal_speed, h, courant):
     """Courant-limited dt from the force criterion and the sound-speed/viscous one,
     courant min(min_k sqrt(h / |a_k|), h / max_k (c_k + max_j |mu_kj|)) over fluid k.
@@ -94,12 +94,10 @@ def time_step(n, kind, ax, ay, az, sound, visc_rate, signal_speed, h, courant):
     """
     dt_force = math.inf
     signal = signal_speed
-    for i in range(n):
-        if kind[i] != FLUID:
-            continue
-        dt_force = min(dt_force, force_time_step(i, ax, ay, az, h))
-        signal_i = sound[i] if visc_rate is None else sound[i] + visc_rate[i]
-        signal = max(signal, signal_i)
+    for i in prange(n):  # min and max are exact, so the threads' order does not change dt
+        if kind[i] == FLUID:
+            dt_force = min(dt_force, force_time_step(i, ax, ay, az, h))
+            signal = max(signal, sound[i] if visc_rate is None else sound[i] + visc_rate[i])
     dt_sound = h / signal if signal > 0.0 else math.inf
     return courant * min(dt_force, dt_sound)
 
@@ -233,23 +231,21 @@ def check_particle(i, kind, x, y, z, vx, vy, vz, lo_x, lo_y, lo_z, hi_x, hi_y, h
     return found
 
 
-@njit(cache=True)
+@njit(parallel=True, cache=True)
 def remove_lost_fluid(n, kind, x, y, z, vx, vy, vz, lo_x, lo_y, lo_z, hi_x, hi_y, hi_z, rho, rho_min, rho_max):
     """Mark fluid outside the box or with density outside [rho_min, rho_max] as GONE.
 
     Written so that NaN fails every test and is removed too (no fastmath here).
-    Returns (left_domain, bad_density) counts for this call.
+    Returns (left_domain, bad_density) counts for this call. Each particle's verdict is its
+    own, so the threads may take them in any order.
     """
     left = 0
     bad = 0
-    for i in range(n):
+    for i in prange(n):
         found = fluid_verdict(kind[i], x[i], y[i], z[i], vx[i], vy[i], vz[i], rho[i], lo_x, lo_y, lo_z, hi_x,
                               hi_y, hi_z, rho_min, rho_max)
-        if found == KEPT:
-            continue
-        mark_gone(i, kind, vx, vy, vz)
-        if found == LEFT_DOMAIN:
-            left += 1
-        else:
-            bad += 1
+        if found != KEPT:
+            mark_gone(i, kind, vx, vy, vz)
+        left += int(found == LEFT_DOMAIN)
+        bad += int(found == BAD_DENSITY)
     return left, bad

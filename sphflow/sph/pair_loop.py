@@ -128,7 +128,7 @@ def assign_slabs(edges: np.ndarray, work: np.ndarray, n_threads: int) -> tuple[t
     return tuple(schedule)
 
 
-@njit(parallel=True, fastmath=True, cache=True)
+@njit(parallel=True, fastmath=True, error_model="numpy", cache=True)
 def symmetric_rates(
     slab_edges, worker_start, slab_order, x, y, z, vx, vy, vz, rho, mass, kind, p_over_rho2, sound,
     cell, cell_start, near_walls, n0, n1, n2, reach, h, sigma, alpha, ax, ay, az, drho, signal_speed,
