@@ -153,7 +153,8 @@ def check_rerun_finishes_exactly_the_rest(study_path: Path, out: Path, ledger: P
     monkeypatch.setenv("SPHFLOW_FAKE_SLEEP", "0")
     monkeypatch.setenv("SPHFLOW_FAKE_LEDGER", str(ledger))
     monkeypatch.delenv("SPHFLOW_FAKE_JUNK", raising=False)
-    result = sweep(study, out, run_function=fake_run, progress=Progress("t", stream=open(os.devnull, "w")))
+    with open(os.devnull, "w") as quiet:
+        result = sweep(study, out, run_function=fake_run, progress=Progress("t", stream=quiet))
     assert result.exit_code == 0
     assert sorted(rid for rid, _ in ledger_lines(ledger)[before:]) == unfinished  # ... are redone, nothing else
     assert all(run_file_status(runs / f"{r.run_id}.nc")[0] == "complete" for r in study.runs)
