@@ -40,7 +40,7 @@ def test_shepard_filter_equals_the_sum_over_every_pair():
     fluid = np.flatnonzero(s.kind[:n] == FLUID)
     assert len(fluid) > 200 and (s.kind[:n] == WALL).any()
     # a disordered cloud with scattered densities, a few buffer sources and a few removed
-    # particles (NaN density, as the loss check leaves a bad one until the next sort)
+    # particles (NaN density or position, as the loss check leaves a bad one until the next sort)
     for a in (s.x, s.y, s.z):
         a[fluid] += rng.uniform(-0.3, 0.3, len(fluid)) * config.numerics.dp
     s.rho[fluid] *= rng.uniform(0.97, 1.05, len(fluid))
@@ -50,6 +50,7 @@ def test_shepard_filter_equals_the_sum_over_every_pair():
     removed = fluid[5::53]
     s.kind[removed] = GONE
     s.rho[removed] = np.nan
+    s.x[removed[::2]] = np.nan  # removed for a NaN position, as the loss check does too
     n = s.n_active
     args = (s.x[:n], s.y[:n], s.z[:n], s.rho[:n].copy(), s.mass[:n], s.kind[:n].copy(), sim.h, sim.sigma)
     expected = brute_force_shepard(*args)
