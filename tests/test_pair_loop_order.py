@@ -186,15 +186,17 @@ def test_alpha_zero_compiled_out_changes_no_bit():
     sim = stepped(config, 10)
     s, g = sim.state, sim.grid
     a = g.in_grid_order((s.ax, s.ay, s.az))
+    sim._rates()  # the EOS terms and a pair list of radius 2h at this state
+    listed = sim.pair_list
     results = []
     for alpha in (0.0, None):
         clear_rates(s.n_active, *a, s.drho)
         signal = np.zeros(numba.get_num_threads())
         pairs = sum(symmetric_rates(
             sim.slabs, *workers, *g.in_grid_order((s.x, s.y, s.z)), *g.in_grid_order((s.vx, s.vy, s.vz)), s.rho,
-            s.mass, s.kind, s.p_over_rho2, s.sound, s.cell, g.cell_start, g.near_walls, g.n0, g.n1, g.n2, g.reach,
-            sim.h, sim.sigma, alpha, *a, s.drho, signal, np.zeros(g.n2, dtype=np.int64), None, 0.0, None, None,
-            None) for workers in sim.slab_schedule)
+            s.mass, s.kind, s.p_over_rho2, s.sound, g.cell_start, g.n0 * g.n1, listed.slab_first, listed.sources,
+            listed.ends, sim.h, sim.sigma, alpha, *a, s.drho, signal, np.zeros(g.n2, dtype=np.int64), None, 0.0,
+            None, None, None) for workers in sim.slab_schedule)
         results.append((pairs, np.concatenate([x[: s.n_active].copy() for x in (*a, s.drho, signal)])))
     assert results[0][0] == results[1][0] > 0
     assert np.array_equal(results[0][1], results[1][1])

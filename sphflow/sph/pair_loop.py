@@ -26,6 +26,13 @@ and the wall sources in its whole block of cells at +-reach. Wall-wall pairs do 
 walls cost nothing as destinations: they are half the particles of the bench scene, and their
 loop took 13-19% of the pair loop's time, most of it finding empty rows (docs/performance.md).
 
+Where the sources come from: the step's pair list (:mod:`.pair_list`), which scans those cells
+once per step, at t^n, and keeps the candidates within 2h plus the most any pair can close in
+before the corrector's evaluation. Both evaluations of a step run over it; they find the pairs
+a scan of the cells would, in its order, so the sums are the same bit for bit, and the scan's
+candidate tests (about 100 per destination for about 11 sources) are made once instead of
+twice, without a branch.
+
 Races: a destination in layer c2 writes to moving sources in layers c2..c2+reach and to walls
 in layers c2-reach..c2+reach. The layers are grouped into slabs at least 2 reach thick; even
 slabs run in parallel first, then odd slabs, so no two threads ever write the same particle
@@ -131,11 +138,16 @@ def assign_slabs(edges: np.ndarray, work: np.ndarray, n_threads: int) -> tuple[t
 @njit(parallel=True, fastmath=True, error_model="numpy", cache=True)
 def symmetric_rates(
     slab_edges, worker_start, slab_order, x, y, z, vx, vy, vz, rho, mass, kind, p_over_rho2, sound,
-    cell, cell_start, near_walls, n0, n1, n2, reach, h, sigma, alpha, ax, ay, az, drho, signal_speed,
+    cell_start, layer_cells, slab_first, sources, ends, h, sigma, alpha, ax, ay, az, drho, signal_speed,
     layer_pairs, inv_w_dp, xsph_eps, xsph_dvx, xsph_dvy, xsph_dvz,
 ):
     """Accumulate the pair sums of the slabs of one colour, as :func:`assign_slabs` shares them
     out: worker w takes slabs ``slab_order[worker_start[w]:worker_start[w + 1]]``.
+
+    Each destination's sources are those the step's pair list holds for it (:mod:`.pair_list`:
+    ``sources[ends[i - 1]:ends[i]]``, from ``slab_first[slab]`` for a slab's first
+    destination), built over the same slab plan; the pairs within 2h of them are evaluated.
+    ``layer_cells`` is n0 n1, the cells of one layer.
 
     The accumulators must be zeroed before colour 0 (:func:`clear_rates`, and xsph_dv* with
     :func:`clear_xsph` when given), and so must ``layer_pairs`` (int64, one per cell layer),
@@ -158,122 +170,99 @@ def symmetric_rates(
     contributions within the support (a fluid-fluid pair counts 2, fluid-wall 2, fluid-buffer
     and wall-buffer 1), the count a gather loop over the same pairs makes.
 
-    Two details keep a destination's set-up and its pairs short (a moving particle has only
-    about 15 pairs here): its cell's (c0, c1, c2) come from multiplications by the reciprocals
-    of n0 and n1 instead of integer divisions (exact: (c + 1/2) / n0 is at least 1/(2 n0) from
-    an integer, far more than a double's rounding), and the source index is unsigned, so that
-    numba adds no wrap-around for negative indices to each of the dozen array reads and writes
-    of a pair.
+    The source index is unsigned, so that numba adds no wrap-around for negative indices to
+    each of the dozen array reads and writes of a pair.
     """
     inv_h = 1.0 / h
     support2 = 4.0 * h * h
     eta2 = ETA2_COEF * h * h
     tiny2 = 1e-12 * h * h
-    layer = n0 * n1
-    ncells = layer * n2
-    inv_n0 = 1.0 / n0
-    inv_n1 = 1.0 / n1
     n_pairs = 0
     for worker in prange(worker_start.shape[0] - 1):
         count = 0
         signal = signal_speed[worker] if signal_speed is not None else 0.0
         for q in range(worker_start[worker], worker_start[worker + 1]):
             slab = slab_order[q]
-            first_layer, last_layer = slab_edges[slab], slab_edges[slab + 1]
-            for i in range(cell_start[first_layer * layer], cell_start[last_layer * layer]):
-                c = cell[i]
-                t = int((c + 0.5) * inv_n0)
-                c2 = int((t + 0.5) * inv_n1)
-                c0, c1 = c - t * n0, t - c2 * n1
-                x_first, x_last = max(c0 - reach, 0), min(c0 + reach, n0 - 1)
-                x_i, y_i, z_i = x[i], y[i], z[i]
-                vx_i, vy_i, vz_i = vx[i], vy[i], vz[i]
-                rho_i, p_i, c_i, m_i = rho[i], p_over_rho2[i], sound[i], mass[i]
-                r_i = tensile_coefficient(p_i)
-                buffer_i = kind[i] == BUFFER
-                fluid_i = kind[i] == FLUID
-                signal_c_i = c_i if fluid_i else -1.0  # sound speeds are positive: -1 marks "not fluid"
-                ax_i = 0.0
-                ay_i = 0.0
-                az_i = 0.0
-                drho_i = 0.0
-                xsph_x_i = 0.0
-                xsph_y_i = 0.0
-                xsph_z_i = 0.0
-                # sources: the moving particles of the forward half-shell, and the walls of the whole
-                # block when there are any near (see neighbours.cells_near_walls)
-                n_sources = 2 if near_walls[c] else 1
-                count_before_i = count
-                for source in range(n_sources):
-                    offset = source * ncells
-                    z_first = c2 if source == 0 else max(c2 - reach, 0)
-                    for zc in range(z_first, min(c2 + reach, n2 - 1) + 1):
-                        for yc in range(max(c1 - reach, 0), min(c1 + reach, n1 - 1) + 1):
-                            if source == 0 and zc == c2 and yc < c1:
-                                continue
-                            row = offset + (zc * n1 + yc) * n0
-                            j_first = cell_start[row + x_first]
-                            if source == 0 and zc == c2 and yc == c1:  # own row: only what follows i
-                                j_first = i + 1
-                            for j in range(np.uint64(j_first), np.uint64(cell_start[row + x_last + 1])):
-                                dx = x_i - x[j]
-                                dy = y_i - y[j]
-                                dz = z_i - z[j]
-                                r2 = dx * dx + dy * dy + dz * dz
-                                if r2 >= support2 or r2 < tiny2:
-                                    continue
-                                buffer_j = kind[j] == BUFFER
-                                if buffer_i and buffer_j:
-                                    continue
-                                count += 2 - int(buffer_i) - int(buffer_j)
-                                r = math.sqrt(r2)
-                                f = grad_factor(r, inv_h, sigma)
-                                dvx = vx_i - vx[j]
-                                dvy = vy_i - vy[j]
-                                dvz = vz_i - vz[j]
-                                v_dot_r = dvx * dx + dvy * dy + dvz * dz
-                                pressure_viscous = p_i + p_over_rho2[j]
-                                if alpha is not None:  # artificial viscosity
-                                    mu = h * v_dot_r / (r2 + eta2)
-                                    pressure_viscous += monaghan_viscosity(alpha, c_i, sound[j], rho_i, rho[j], mu)
-                                m_j = mass[j]
-                                if inv_w_dp is not None:  # tensile correction
-                                    pressure_viscous += tensile_term(
-                                        kernel_value(r, inv_h, sigma), inv_w_dp, r_i,
-                                        tensile_coefficient(p_over_rho2[j]))
-                                if xsph_dvx is not None and fluid_i and kind[j] == FLUID:
-                                    w = kernel_value(r, inv_h, sigma)
-                                    s_xsph_i = xsph_factor(xsph_eps, m_j, w, rho_i, rho[j])
-                                    xsph_x_i -= s_xsph_i * dvx
-                                    xsph_y_i -= s_xsph_i * dvy
-                                    xsph_z_i -= s_xsph_i * dvz
-                                    s_xsph_j = xsph_factor(xsph_eps, m_i, w, rho_i, rho[j])
-                                    xsph_dvx[j] += s_xsph_j * dvx
-                                    xsph_dvy[j] += s_xsph_j * dvy
-                                    xsph_dvz[j] += s_xsph_j * dvz
-                                s_j = m_i * pressure_viscous * f
-                                ax[j] += s_j * dx
-                                ay[j] += s_j * dy
-                                az[j] += s_j * dz
-                                drho[j] += m_i * v_dot_r * f
-                                drho_i += m_j * v_dot_r * f
-                                s_i = m_j * pressure_viscous * f
-                                ax_i -= s_i * dx
-                                ay_i -= s_i * dy
-                                az_i -= s_i * dz
-                                if signal_speed is not None:
-                                    c_k = larger(signal_c_i, sound[j] if kind[j] == FLUID else -1.0)
-                                    signal_k = c_k + abs(h * v_dot_r) / (r2 + eta2)
-                                    signal = signal_k if (c_k > 0.0 and signal_k > signal) else signal
-                ax[i] += ax_i
-                ay[i] += ay_i
-                az[i] += az_i
-                drho[i] += drho_i
-                layer_pairs[c2] += count - count_before_i
-                if xsph_dvx is not None and fluid_i:
-                    xsph_dvx[i] += xsph_x_i
-                    xsph_dvy[i] += xsph_y_i
-                    xsph_dvz[i] += xsph_z_i
+            listed = slab_first[slab]
+            for layer in range(slab_edges[slab], slab_edges[slab + 1]):
+                count_before_layer = count
+                for i in range(cell_start[layer * layer_cells], cell_start[(layer + 1) * layer_cells]):
+                    x_i, y_i, z_i = x[i], y[i], z[i]
+                    vx_i, vy_i, vz_i = vx[i], vy[i], vz[i]
+                    rho_i, p_i, c_i, m_i = rho[i], p_over_rho2[i], sound[i], mass[i]
+                    r_i = tensile_coefficient(p_i)
+                    buffer_i = kind[i] == BUFFER
+                    fluid_i = kind[i] == FLUID
+                    signal_c_i = c_i if fluid_i else -1.0  # sound speeds are positive: -1 marks "not fluid"
+                    ax_i = 0.0
+                    ay_i = 0.0
+                    az_i = 0.0
+                    drho_i = 0.0
+                    xsph_x_i = 0.0
+                    xsph_y_i = 0.0
+                    xsph_z_i = 0.0
+                    last = ends[i]
+                    for k in range(listed, last):
+                        j = np.uint64(sources[k])
+                        dx = x_i - x[j]
+                        dy = y_i - y[j]
+                        dz = z_i - z[j]
+                        r2 = dx * dx + dy * dy + dz * dz
+                        if r2 >= support2 or r2 < tiny2:
+                            continue
+                        buffer_j = kind[j] == BUFFER
+                        if buffer_i and buffer_j:
+                            continue
+                        count += 2 - int(buffer_i) - int(buffer_j)
+                        r = math.sqrt(r2)
+                        f = grad_factor(r, inv_h, sigma)
+                        dvx = vx_i - vx[j]
+                        dvy = vy_i - vy[j]
+                        dvz = vz_i - vz[j]
+                        v_dot_r = dvx * dx + dvy * dy + dvz * dz
+                        pressure_viscous = p_i + p_over_rho2[j]
+                        if alpha is not None:  # artificial viscosity
+                            mu = h * v_dot_r / (r2 + eta2)
+                            pressure_viscous += monaghan_viscosity(alpha, c_i, sound[j], rho_i, rho[j], mu)
+                        m_j = mass[j]
+                        if inv_w_dp is not None:  # tensile correction
+                            pressure_viscous += tensile_term(
+                                kernel_value(r, inv_h, sigma), inv_w_dp, r_i,
+                                tensile_coefficient(p_over_rho2[j]))
+                        if xsph_dvx is not None and fluid_i and kind[j] == FLUID:
+                            w = kernel_value(r, inv_h, sigma)
+                            s_xsph_i = xsph_factor(xsph_eps, m_j, w, rho_i, rho[j])
+                            xsph_x_i -= s_xsph_i * dvx
+                            xsph_y_i -= s_xsph_i * dvy
+                            xsph_z_i -= s_xsph_i * dvz
+                            s_xsph_j = xsph_factor(xsph_eps, m_i, w, rho_i, rho[j])
+                            xsph_dvx[j] += s_xsph_j * dvx
+                            xsph_dvy[j] += s_xsph_j * dvy
+                            xsph_dvz[j] += s_xsph_j * dvz
+                        s_j = m_i * pressure_viscous * f
+                        ax[j] += s_j * dx
+                        ay[j] += s_j * dy
+                        az[j] += s_j * dz
+                        drho[j] += m_i * v_dot_r * f
+                        drho_i += m_j * v_dot_r * f
+                        s_i = m_j * pressure_viscous * f
+                        ax_i -= s_i * dx
+                        ay_i -= s_i * dy
+                        az_i -= s_i * dz
+                        if signal_speed is not None:
+                            c_k = larger(signal_c_i, sound[j] if kind[j] == FLUID else -1.0)
+                            signal_k = c_k + abs(h * v_dot_r) / (r2 + eta2)
+                            signal = signal_k if (c_k > 0.0 and signal_k > signal) else signal
+                    listed = last
+                    ax[i] += ax_i
+                    ay[i] += ay_i
+                    az[i] += az_i
+                    drho[i] += drho_i
+                    if xsph_dvx is not None and fluid_i:
+                        xsph_dvx[i] += xsph_x_i
+                        xsph_dvy[i] += xsph_y_i
+                        xsph_dvz[i] += xsph_z_i
+                layer_pairs[layer] += count - count_before_layer
         n_pairs += count
         if signal_speed is not None:
             signal_speed[worker] = signal

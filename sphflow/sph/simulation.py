@@ -19,6 +19,7 @@ from .equations import fluid_rates, shepard_density, wall_continuity
 from .integrator import corrector_and_final, predictor, remove_lost_fluid, save_state, time_step
 from .kernels import kernel_sigma, kernel_value
 from .neighbours import CELLS_PER_SUPPORT, CellGrid, sort_by_cell
+from .pair_list import PairList, largest_fluid_sound, largest_speed
 from .pair_loop import assign_slabs, clear_rates, clear_xsph, finish_rates, layer_work, plan_slabs, symmetric_rates
 from .state import FLUID, ParticleState
 
@@ -94,6 +95,8 @@ class Simulation:
         self.wall_seconds = 0.0
         self.next_sample = 0.0
         self.post_step: list[Callable[["Simulation", float], None]] = []
+        self.pair_list = PairList()
+        self._list_speed = math.inf  # u_max of the pair list's skin (list_skin)
         # A first sort so that n_active and the cell table are valid before the first step.
         self._sort()
 
@@ -117,9 +120,15 @@ class Simulation:
         self.slab_schedule = assign_slabs(self.slabs, work, threads)
         self._lap("sort: slab plan")
 
-    def _rates(self, for_time_step: bool = False) -> None:
+    def _rates(self, for_time_step: bool = False, moved_since_list: float = math.inf) -> None:
         """Evaluate the rates; ``for_time_step`` also gathers what the time step needs
-        (:meth:`_courant_dt`), only in the predictor's evaluation, which sets dt."""
+        (:meth:`_courant_dt`), only in the predictor's evaluation, which sets dt.
+
+        The predictor's evaluation (``for_time_step``) builds the step's pair list; any other
+        reuses it when ``moved_since_list`` [m], a bound on how much any pair's separation has
+        changed since, is within the list's skin (:meth:`.pair_list.PairList.covers`), and
+        builds a list of radius 2h at the present positions otherwise (the default, inf).
+        """
         s, g, f, n = self.state, self.grid, self.fluid, self.numerics
         pressure_terms(s.n_active, s.rho, f.rho0, f.tait_b, f.gamma, f.sound_speed, s.p_over_rho2, s.sound)
         self._lap("equation of state")
@@ -140,6 +149,12 @@ class Simulation:
             )
             self._lap("pair loop")
             return
+        pairs = self._pair_list()
+        if for_time_step or not pairs.covers(moved_since_list):
+            skin = self.list_skin() if for_time_step else 0.0
+            pairs.build(self.slabs, self.slab_schedule, xyz, s.cell, g.cell_start, g.near_walls,
+                        (g.n0, g.n1, g.n2), g.reach, self.h, skin, s.n_total)
+            self._lap("pair list")
         clear_rates(s.n_active, *a, s.drho)
         if self.xsph:
             clear_xsph(s.n_active, s.xsph_dvx, s.xsph_dvy, s.xsph_dvz)
@@ -151,13 +166,44 @@ class Simulation:
         for worker_start, slab_order in self.slab_schedule:  # colour 0, then colour 1
             self.pair_interactions += symmetric_rates(
                 self.slabs, worker_start, slab_order, *xyz, *v, s.rho, s.mass, s.kind, s.p_over_rho2, s.sound,
-                s.cell, g.cell_start, g.near_walls, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma,
+                g.cell_start, g.n0 * g.n1, pairs.slab_first, pairs.sources, pairs.ends, self.h, self.sigma,
                 n.alpha if n.alpha != 0.0 else None,
                 *a, s.drho, signal, self.layer_pairs, *options,
             )
         self._lap("pair loop")
         finish_rates(s.n_active, s.kind, *a, s.drho, *self.gravity_grid)
         self._lap("rates: clear and finish")
+
+    def _pair_list(self) -> PairList:
+        pairs = getattr(self, "pair_list", None)  # absent in checkpoints of older versions
+        if pairs is None:
+            pairs = self.pair_list = PairList()
+        return pairs
+
+    def list_skin(self) -> float:
+        """The pair list's skin s = courant h / c_max u_max [m] at the present state: a bound on
+        how much any pair's separation changes over the predictor's half step (pair_list)."""
+        s = self.state
+        sound = largest_fluid_sound(s.n_active, s.kind, s.sound)
+        if not sound > 0.0:  # no fluid: the step falls back to dt = courant h / c0
+            sound = self.fluid.sound_speed
+        self._list_speed = self._largest_speed(with_xsph=False)
+        return self.numerics.courant * self.h / sound * self._list_speed
+
+    def _moved_over_predictor(self, dt: float) -> float:
+        """A bound on how much the predictor (which moves each particle by dt/2 u) changes any
+        pair's separation: dt u_max, with u the velocity it moves fluid with (v^n, or v^n plus
+        the XSPH correction just evaluated)."""
+        if self.pair_loop != "symmetric":
+            return math.inf
+        speed = self._largest_speed(with_xsph=True) if self.xsph else getattr(self, "_list_speed", math.inf)
+        return dt * speed
+
+    def _largest_speed(self, with_xsph: bool) -> float:
+        """Largest speed of a moving particle, with the XSPH correction when asked and on."""
+        s = self.state
+        dv = self._xsph_arrays() if with_xsph else (None, None, None)
+        return largest_speed(s.n_active, s.kind, s.vx, s.vy, s.vz, *dv)
 
     def _lap(self, phase: str) -> None:
         """Add the wall time since the previous lap to ``phase_seconds[phase]`` (when profiling).
@@ -207,9 +253,10 @@ class Simulation:
                 raise NumericalFailure(f"time step is {dt!r} at t = {self.time:.6g} s (step {self.steps})")
         half = 0.5 * dt
         xsph = self._xsph_arrays()
+        moved = self._moved_over_predictor(dt)
         predictor(n, s.kind, half, *self._args_state(), s.ax, s.ay, s.az, s.drho, self.rho_floor, *xsph)
         self._lap("integration")
-        self._rates()
+        self._rates(moved_since_list=moved)
         corrector_and_final(n, s.kind, half, *self._args_state(), s.ax, s.ay, s.az, s.drho, self.rho_floor, *xsph)
         self._lap("integration")
         self._remove_lost_fluid()  # before the Shepard filter or the next step can spread a bad value
@@ -290,8 +337,8 @@ class Simulation:
         return self.state.n_total
 
     def nbytes(self) -> int:
-        """Memory held by the particle arrays and the cell table."""
-        return self.state.nbytes() + self.grid.nbytes()
+        """Memory held by the particle arrays, the cell table and the pair list."""
+        return self.state.nbytes() + self.grid.nbytes() + self._pair_list().nbytes()
 
     def fluid_arrays(self) -> dict[str, np.ndarray]:
         """Copies of the active fluid particles' positions, velocities and densities."""
