@@ -62,9 +62,12 @@ from .equations import (ETA2_COEF, larger, monaghan_viscosity, tensile_coefficie
 from .kernels import grad_factor, kernel_value
 from .state import BUFFER, FLUID, WALL
 
-#: The cost of one moving destination's candidate scan, in pairs: in the developed 4.5 mm bend a
-#: destination scans about 100 candidates for 15 pairs, and the scan alone took a sixth of the
-#: loop (docs/performance.md, 2026-12-18), so 100 candidates cost about what 3 pairs do.
+#: The weight of a moving destination in the slab plan, in pair contributions, beside the
+#: contributions the layer had (:func:`layer_work`). Chosen when each evaluation scanned the
+#: cells, from an estimate that the scan was a sixth of the loop; replaying the step's pair list
+#: instead showed the scan to be nearer three fifths (docs/performance.md, 2026-12-18 night). The
+#: scan now runs once per step in a parallel region of its own under the same plan, and weights
+#: of 3, 8, 15 and 30 gave steps within the machine's spread of each other there, so 3 stays.
 SCAN_COST_IN_PAIRS = 3.0
 
 
