@@ -3,10 +3,10 @@
 The symmetric pair loop (:mod:`.pair_loop`) evaluates the rates twice per step, at t^n for the
 predictor and at the predicted state for the corrector, over the same cell sort. Scanning the
 cells for sources in each evaluation is most of its cost: with cells of side 2h a moving
-destination scans about 100 candidates for about 11 sources within 2h (the developed 4.5 mm
-bend), and about one candidate in seven passes the support test, at random, so the branch that
-skips the other six is mispredicted often (docs/performance.md, 2026-12-18). So the scan is made
-once, at t^n, and keeps every source within the radius
+destination scans about 100 candidates for about 15 sources within 2h (the developed 4.5 mm
+bend), and about one candidate in six passes the support test, at random, so the branch that
+skips the other five is mispredicted often (docs/performance.md, 2026-12-18 night). So the scan
+is made once, at t^n, and keeps every source within the radius
 
     2h + s,    s = courant h / c_max * u_max,
 
@@ -33,8 +33,8 @@ previous step; the destinations of a slab are contiguous, so destination i's sou
 ``sources[ends[i - 1]:ends[i]]`` (``slab_first`` for the slab's first). Slabs are written by one
 thread each, so the scan needs no colours. A region that would overflow is reported and the
 scan is made again with every region twice as large (rare: the flow moves less than a cell
-per step). Memory: int32 indices, about 1.2 x 11 x 4 bytes per active particle in the 4.5 mm
-bend, and one int32 end per slot.
+per step). Memory: int32 indices, 1.25 x 1.1 x the sources listed (about 60 bytes per active
+particle in the 4.5 mm bend), and one int32 end per slot.
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ Where the sources come from: the step's pair list (:mod:`.pair_list`), which sca
 once per step, at t^n, and keeps the candidates within 2h plus the most any pair can close in
 before the corrector's evaluation. Both evaluations of a step run over it; they find the pairs
 a scan of the cells would, in its order, so the sums are the same bit for bit, and the scan's
-candidate tests (about 100 per destination for about 11 sources) are made once instead of
+candidate tests (about 100 per destination for about 15 sources) are made once instead of
 twice, without a branch.
 
 Races: a destination in layer c2 writes to moving sources in layers c2..c2+reach and to walls
