@@ -105,8 +105,9 @@ def list_sources(slab_edges, worker_start, slab_order, x, y, z, cell, cell_start
     for worker in prange(worker_start.shape[0] - 1):
         for q in range(worker_start[worker], worker_start[worker + 1]):
             slab = slab_order[q]
-            cursor = slab_first[slab]
-            limit = slab_limit[slab]
+            # unsigned, so that numba adds no wrap-around for a negative index to each write
+            cursor = np.uint64(slab_first[slab])
+            limit = np.uint64(slab_limit[slab])
             full = False
             first_layer, last_layer = slab_edges[slab], slab_edges[slab + 1]
             for i in range(cell_start[first_layer * layer], cell_start[last_layer * layer]):
@@ -131,7 +132,7 @@ def list_sources(slab_edges, worker_start, slab_order, x, y, z, cell, cell_start
                             if source == 0 and zc == c2 and yc == c1:  # own row: only what follows i
                                 j_first = i + 1
                             j_end = cell_start[row + x_last + 1]
-                            if cursor + (j_end - j_first) > limit:
+                            if cursor + np.uint64(j_end - j_first) > limit:
                                 full = True
                             else:
                                 for j in range(np.uint64(j_first), np.uint64(j_end)):
@@ -139,9 +140,9 @@ def list_sources(slab_edges, worker_start, slab_order, x, y, z, cell, cell_start
                                     dy = y_i - y[j]
                                     dz = z_i - z[j]
                                     sources[cursor] = j
-                                    cursor += int(dx * dx + dy * dy + dz * dz < radius2)
+                                    cursor += np.uint64(dx * dx + dy * dy + dz * dz < radius2)
                 ends[i] = cursor
-                layer_listed[c2] += cursor - first_of_i
+                layer_listed[c2] += np.int64(cursor - first_of_i)
                 if full:
                     break
             slab_full[slab] = 1 if full else 0
