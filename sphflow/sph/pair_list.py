@@ -174,10 +174,6 @@ class PairList:
     def nbytes(self) -> int:
         return sum(a.nbytes for a in (self.sources, self.ends, self.slab_first, self.slab_limit))
 
-    def invalidate(self) -> None:
-        """The particles moved or changed in a way no skin bounds (end of step, a hook)."""
-        self.skin = -1.0
-
     def covers(self, moved: float) -> bool:
         """Whether the list still holds every pair within 2h once each pair's separation has
         changed by at most ``moved`` [m] since it was built."""
