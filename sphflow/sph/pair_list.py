@@ -112,7 +112,9 @@ def list_sources(slab_edges, worker_start, slab_order, x, y, z, cell, cell_start
             first_layer, last_layer = slab_edges[slab], slab_edges[slab + 1]
             for i in range(cell_start[first_layer * layer], cell_start[last_layer * layer]):
                 c = cell[i]
-                # (c0, c1, c2) of the cell without integer division (see pair_loop.symmetric_rates)
+                # (c0, c1, c2) of the cell by multiplying with the reciprocals of n0 and n1, not by
+                # integer division: exact, as (c + 1/2) / n0 lies at least 1/(2 n0) from an integer,
+                # far more than a double's rounding
                 t = int((c + 0.5) * inv_n0)
                 c2 = int((t + 0.5) * inv_n1)
                 c0, c1 = c - t * n0, t - c2 * n1
