@@ -19,6 +19,7 @@ from sphflow.api import build_simulation
 from sphflow.config import NumericsConfig, RunConfig, TimeConfig, validate
 from sphflow.scenes import DamBreak2D, DamBreakObstacle, PipeBend
 from sphflow.sph import pair_list
+from sphflow.sph import simulation as simulation_module
 from sphflow.sph.simulation import Simulation
 from sphflow.sph.state import FLUID
 
@@ -145,3 +146,66 @@ def test_the_list_is_not_carried_in_a_checkpoint():
     loaded = pickle.loads(pickle.dumps(sim))
     assert loaded.pair_list.sources.nbytes == 0 and loaded.pair_list.skin < 0.0
     assert_same_bits(run(sim, 3), run(loaded, 3))
+
+
+SHEPARD_PIPE = RunConfig(scene=PIPE.scene, numerics=NumericsConfig(dp=0.015, shepard_every=4), time=PIPE.time)
+
+
+def test_the_shepard_filter_over_the_steps_list_changes_no_bit(monkeypatch):
+    """The filter at the end of a step runs over the step's list, built with the whole step's
+    skin: the run matches one that lists the pairs afresh for every evaluation and filter, and
+    makes no more lists than one per step."""
+    reused, fresh = build(SHEPARD_PIPE), build(SHEPARD_PIPE)
+    builds = reused.pair_list.builds
+    kept = run(reused, 24)
+    assert reused.pair_list.builds - builds == 24  # 6 filters, none of them listed afresh
+    monkeypatch.setattr(pair_list.PairList, "covers", lambda self, moved: False)
+    builds = fresh.pair_list.builds
+    assert_same_bits(kept, run(fresh, 24))
+    assert fresh.pair_list.builds - builds == 24 * 2 + 6
+
+
+def test_the_shepard_filter_lists_afresh_when_the_step_moved_beyond_the_skin(monkeypatch):
+    # A whole-step skin of a hundredth of the predictor's: the step's move exceeds it, so the
+    # filter lists the pairs at t^(n+1) and the run is unchanged. Each of the 6 filter steps
+    # makes two more lists: the corrector's (the skin no longer covers its half step) and the
+    # filter's.
+    expected = run(build(SHEPARD_PIPE), 24)
+    monkeypatch.setattr(simulation_module, "WHOLE_STEP_SKIN", 0.01)
+    small = build(SHEPARD_PIPE)
+    builds = small.pair_list.builds
+    assert_same_bits(expected, run(small, 24))
+    assert small.pair_list.builds - builds == 24 + 2 * 6
+
+
+def test_the_filter_checks_the_move_since_the_list(monkeypatch):
+    """A list of radius 2h made before a move of a few steps: the filter's check of the move
+    (twice the largest displacement since x_n) makes it list the pairs afresh, and the densities
+    are those of a fresh list. The negative control: with the check bypassed the filter runs
+    over the stale list, misses the pairs that closed in, and the densities differ."""
+    config = RunConfig(scene=SCENES["dam break on an obstacle"].scene,
+                       numerics=NumericsConfig(dp=0.025, alpha=0.1, shepard_every=0), time=TimeConfig(t_end=1.0))
+    sim = build(config)
+    run(sim, 60)
+    s, n = sim.state, sim.state.n_active
+    for a, a_n in ((s.x, s.x_n), (s.y, s.y_n), (s.z, s.z_n)):
+        a_n[:n] = a[:n]
+    sim._build_pair_list(0.0)
+    sim.list_from_step_start = True
+    for a, v in ((s.x, s.vx), (s.y, s.vy), (s.z, s.vz)):
+        a[:n] += 3.0 * sim.last_dt * v[:n]  # three steps' move, on the same cell sort
+    rho = s.rho.copy()
+
+    def filtered(reuse_list):
+        s.rho[:] = rho
+        sim.apply_shepard_filter(reuse_list=reuse_list)
+        return s.rho[:n].copy()
+
+    with monkeypatch.context() as patch:
+        patch.setattr(simulation_module, "largest_displacement", lambda *args: 0.0)
+        stale = filtered(reuse_list=True)
+    checked = filtered(reuse_list=True)
+    fresh = filtered(reuse_list=False)
+    np.testing.assert_array_equal(checked, fresh)
+    assert not np.array_equal(stale, fresh)
+    assert not np.array_equal(fresh, rho[:n])

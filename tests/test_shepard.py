@@ -1,8 +1,12 @@
 """The Shepard filter (the paper's Eqs. 6-7) against a brute-force sum over every pair.
 
+Both forms: the symmetric pair sum over a pair list (the default) and the gather loop over the
+27 cells around each particle.
+
 rho_i = sum_j m_j W_ij / sum_j (m_j / rho_j) W_ij over fluid i, self included once, with fluid
 and buffer sources (no walls, nothing removed this step). The loop weighs every candidate of
-its cell rows without a branch and selects i itself and removed particles out, so a mistake in
+its cell rows without a branch and selects i itself and removed particles out (the symmetric
+form skips removed particles and walls as sources and destinations), so a mistake in
 that selection (self counted twice, a wall or a removed particle weighed, a NaN density
 leaking through a zero weight) changes the result far beyond the 1e-12 allowed here, which is
 the sum's round-off with the order of its terms changed.
@@ -11,6 +15,7 @@ the sum's round-off with the order of its terms changed.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from sphflow.api import build_simulation
 from sphflow.config import NumericsConfig, RunConfig
@@ -31,9 +36,12 @@ def brute_force_shepard(x, y, z, rho, mass, kind, h, sigma):
     return out
 
 
-def test_shepard_filter_equals_the_sum_over_every_pair():
+@pytest.mark.parametrize("pair_loop", ["symmetric", "gather"])
+def test_shepard_filter_equals_the_sum_over_every_pair(pair_loop):
+    # symmetric: the pair sum over a pair list (sphflow.sph.shepard); gather: the 27-cell form
     config = RunConfig(scene=HydrostaticTank(dims=3), numerics=NumericsConfig(dp=0.015, alpha=0.1))
     sim, _ = build_simulation(config)
+    sim.pair_loop = pair_loop
     s = sim.state
     n = s.n_active
     rng = np.random.default_rng(7)

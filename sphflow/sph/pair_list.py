@@ -21,6 +21,11 @@ XSPH the fluid moves at v + dv_xsph instead, whose largest value is known only a
 predictor's evaluation; the simulation checks it then (:meth:`PairList.covers`) and builds the
 list again at the predicted state if it does not hold (:func:`largest_speed`).
 
+The Shepard filter (:mod:`.shepard`) runs over the list too, at the end of a step. On those
+steps the list is built with a skin of WHOLE_STEP_SKIN s, and reused only if twice the largest
+move since t^n (:func:`largest_displacement`) is within it; else a list of radius 2h is built
+at the present positions. Either way it holds every pair within 2h then, in the cells' order.
+
 The scan writes without a branch: every candidate's index is stored at the cursor, and the
 cursor moves on only if the candidate is within the radius (stream compaction). Which pairs
 are candidates is the symmetric loop's rule (see pair_loop): the moving sources of the forward
@@ -44,7 +49,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .state import BUFFER, FLUID
+from .state import BUFFER, FLUID, GONE
 
 #: Capacity of each slab's region over the sources its layers listed in the previous step: the
 #: flow moves less than a cell per step, and the inflow adds at most a slice of particles.
@@ -55,6 +60,14 @@ FIRST_GUESS_PER_PARTICLE = 24
 #: Extra slots per region: a row of candidates is written before the cursor is known, so a
 #: region needs one row's worth beyond what it keeps.
 ROW_SLACK = 1024
+#: The skin on a step that ends with the Shepard filter, relative to s: the filter then runs
+#: over the step's list at t^(n+1), after the whole step has moved each particle by about
+#: dt |v| (twice the predictor's half step), so the separations change by up to about 2 s; the
+#: other 0.5 s allows the speeds to grow by a quarter within the step. The move is measured
+#: before the list is reused (:func:`largest_displacement`), so a larger one only costs a fresh
+#: list. Listing to 2h + 2.5 s instead of 2h + s (s is about 0.024h on the pipe bend) adds about
+#: 5% to the list of that one step in 35.
+WHOLE_STEP_SKIN = 2.5
 #: Added to the radius 2h + s, relative to h, for the rounding of positions and of the skin.
 ROUNDING = 1e-9
 
@@ -74,6 +87,18 @@ def largest_speed(n, kind, vx, vy, vz, dvx, dvy, dvz):
                 uy += dvy[i]
                 uz += dvz[i]
             top = max(top, math.sqrt(ux * ux + uy * uy + uz * uz))
+    return top
+
+
+@njit(parallel=True, cache=True)
+def largest_displacement(n, kind, x, y, z, x_n, y_n, z_n):
+    """Largest distance a particle among the first n has moved from (x_n, y_n, z_n), removed
+    (GONE) particles left out: twice it bounds how much any pair's separation has changed."""
+    top = 0.0
+    for i in prange(n):
+        if kind[i] != GONE:
+            dx, dy, dz = x[i] - x_n[i], y[i] - y_n[i], z[i] - z_n[i]
+            top = max(top, math.sqrt(dx * dx + dy * dy + dz * dz))
     return top
 
 

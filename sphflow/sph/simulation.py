@@ -19,8 +19,9 @@ from .equations import fluid_rates, shepard_density, wall_continuity
 from .integrator import corrector_and_final, predictor, remove_lost_fluid, save_state, time_step
 from .kernels import kernel_sigma, kernel_value
 from .neighbours import CELLS_PER_SUPPORT, CellGrid, sort_by_cell
-from .pair_list import PairList, largest_fluid_sound, largest_speed
+from .pair_list import WHOLE_STEP_SKIN, PairList, largest_displacement, largest_fluid_sound, largest_speed
 from .pair_loop import assign_slabs, clear_rates, clear_xsph, finish_rates, layer_work, plan_slabs, symmetric_rates
+from .shepard import filtered_density, own_terms, shepard_sums
 from .state import FLUID, ParticleState
 
 
@@ -96,6 +97,7 @@ class Simulation:
         self.next_sample = 0.0
         self.post_step: list[Callable[["Simulation", float], None]] = []
         self.pair_list = PairList()
+        self.list_from_step_start = False  # whether the list was built at this step's t^n
         self._list_speed = math.inf  # u_max of the pair list's skin (list_skin)
         # A first sort so that n_active and the cell table are valid before the first step.
         self._sort()
@@ -120,11 +122,14 @@ class Simulation:
         self.slab_schedule = assign_slabs(self.slabs, work, threads)
         self._lap("sort: slab plan")
 
-    def _rates(self, for_time_step: bool = False, moved_since_list: float = math.inf) -> None:
+    def _rates(self, for_time_step: bool = False, moved_since_list: float = math.inf,
+               whole_step: bool = False) -> None:
         """Evaluate the rates; ``for_time_step`` also gathers what the time step needs
         (:meth:`_courant_dt`), only in the predictor's evaluation, which sets dt.
 
-        The predictor's evaluation (``for_time_step``) builds the step's pair list; any other
+        The predictor's evaluation (``for_time_step``) builds the step's pair list, with the
+        whole step's skin when ``whole_step`` (the step ends with the Shepard filter, which
+        reuses the list: pair_list.WHOLE_STEP_SKIN). Any other evaluation
         reuses it when ``moved_since_list`` [m], a bound on how much any pair's separation has
         changed since, is within the list's skin (:meth:`.pair_list.PairList.covers`), and
         builds a list of radius 2h at the present positions otherwise (the default, inf).
@@ -151,10 +156,9 @@ class Simulation:
             return
         pairs = self._pair_list()
         if for_time_step or not pairs.covers(moved_since_list):
-            skin = self.list_skin() if for_time_step else 0.0
-            pairs.build(self.slabs, self.slab_schedule, xyz, s.cell, g.cell_start, g.near_walls,
-                        (g.n0, g.n1, g.n2), g.reach, self.h, skin, s.n_total)
-            self._lap("pair list")
+            skin = self.list_skin() * (WHOLE_STEP_SKIN if whole_step else 1.0) if for_time_step else 0.0
+            self._build_pair_list(skin)
+            self.list_from_step_start = for_time_step
         clear_rates(s.n_active, *a, s.drho)
         if self.xsph:
             clear_xsph(s.n_active, s.xsph_dvx, s.xsph_dvy, s.xsph_dvz)
@@ -173,6 +177,13 @@ class Simulation:
         self._lap("pair loop")
         finish_rates(s.n_active, s.kind, *a, s.drho, *self.gravity_grid)
         self._lap("rates: clear and finish")
+
+    def _build_pair_list(self, skin: float) -> None:
+        """The pair list of radius 2h + ``skin`` at the present positions, over the last sort."""
+        s, g = self.state, self.grid
+        self._pair_list().build(self.slabs, self.slab_schedule, g.in_grid_order((s.x, s.y, s.z)), s.cell,
+                                g.cell_start, g.near_walls, (g.n0, g.n1, g.n2), g.reach, self.h, skin, s.n_total)
+        self._lap("pair list")
 
     def _pair_list(self) -> PairList:
         pairs = getattr(self, "pair_list", None)  # absent in checkpoints of older versions
@@ -244,7 +255,9 @@ class Simulation:
         self.particle_steps += n
         save_state(n, *self._args_state())
         self._lap("integration")
-        self._rates(for_time_step=True)
+        every = self.numerics.shepard_every
+        shepard = bool(every) and (self.steps + 1) % every == 0  # this step ends with the filter
+        self._rates(for_time_step=True, whole_step=shepard)
         dt = self._courant_dt()
         if not (dt > 0.0 and math.isfinite(dt)):
             if dt == math.inf:  # no fluid forces at all (e.g. only walls and buffer so far)
@@ -262,9 +275,8 @@ class Simulation:
         self._remove_lost_fluid()  # before the Shepard filter or the next step can spread a bad value
         self._lap("remove lost fluid")
         self.steps += 1
-        every = self.numerics.shepard_every
-        if every and self.steps % every == 0:
-            self.apply_shepard_filter()
+        if shepard:
+            self.apply_shepard_filter(reuse_list=True)
             self._lap("Shepard filter")
         self.time += dt
         self.last_dt = dt
@@ -289,12 +301,32 @@ class Simulation:
         self.lost_left_domain += left
         self.lost_bad_density += bad
 
-    def apply_shepard_filter(self) -> None:
-        """Replace fluid densities by their Shepard-filtered values (the paper's Eqs. 6-7)."""
+    def apply_shepard_filter(self, reuse_list: bool = False) -> None:
+        """Replace fluid densities by their Shepard-filtered values (the paper's Eqs. 6-7).
+
+        With the symmetric pair loop the sums run over a pair list (:mod:`.shepard`): with
+        ``reuse_list``, the step's, if it was built at the step's start and its skin covers
+        the step's move (twice the largest displacement since t^n); else one built now. The
+        gather loop keeps the gather form (:func:`.equations.shepard_density`).
+        """
         s, g = self.state, self.grid
-        shepard_density(s.n_active, *g.in_grid_order((s.x, s.y, s.z)), s.rho, s.mass, s.kind, s.cell,
-                        g.cell_start, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma, s.scratch)
-        s.rho[: s.n_active] = s.scratch[: s.n_active]
+        n = s.n_active
+        xyz = g.in_grid_order((s.x, s.y, s.z))
+        if self.pair_loop == "gather":
+            shepard_density(n, *xyz, s.rho, s.mass, s.kind, s.cell,
+                            g.cell_start, g.n0, g.n1, g.n2, g.reach, self.h, self.sigma, s.scratch)
+            s.rho[:n] = s.scratch[:n]
+            return
+        pairs = self._pair_list()
+        reusable = reuse_list and getattr(self, "list_from_step_start", False)
+        if not (reusable and pairs.covers(2.0 * largest_displacement(n, s.kind, s.x, s.y, s.z, s.x_n, s.y_n, s.z_n))):
+            self._build_pair_list(0.0)
+        numerator, denominator = s.scratch, s.scratch_shepard
+        own_terms(n, s.rho, s.mass, kernel_value(0.0, 1.0 / self.h, self.sigma), numerator, denominator)
+        for worker_start, slab_order in self.slab_schedule:
+            shepard_sums(self.slabs, worker_start, slab_order, *xyz, s.rho, s.mass, s.kind, g.cell_start, g.n0 * g.n1,
+                         pairs.slab_first, pairs.sources, pairs.ends, self.h, self.sigma, numerator, denominator)
+        filtered_density(n, s.kind, numerator, denominator, s.rho)
 
     # ------------------------------------------------------------------ driving
 

@@ -55,12 +55,18 @@ class ParticleState:
         self.cell = np.zeros(n, dtype=np.int32)
         self.order = np.zeros(n, dtype=np.int32)
         self.scratch = np.zeros(n)
+        self.scratch_shepard = np.zeros(n)  # the Shepard filter's second sum (sphflow.sph.shepard)
         self.scratch_i8 = np.zeros(n, dtype=np.int8)
         self.scratch_i32 = np.zeros(n, dtype=np.int32)
         # XSPH velocity correction v_hat - v of the latest force evaluation (numerics.xsph_epsilon);
         # empty until enable_xsph, so that runs without XSPH carry no memory for it.
         self.xsph_dvx = self.xsph_dvy = self.xsph_dvz = np.zeros(0)
         self.n_active = n
+
+    def __setstate__(self, d):
+        self.__dict__.update(d)
+        if "scratch_shepard" not in d:  # a checkpoint of a version before it
+            self.scratch_shepard = np.zeros(self.n_total)
 
     def enable_xsph(self) -> None:
         """Allocate the XSPH correction arrays (zero), once."""
