@@ -36,6 +36,16 @@ def kernel_sigma(h: float, dims: int) -> float:
 
 
 @njit(cache=True, inline="always")
+def separation(x_i, y_i, z_i, x, y, z, j):
+    """The separation r_i - r_j of destination i (its coordinates given) from source j, and its
+    square |r_i - r_j|^2, which the pair loops test against the support (2h)^2."""
+    dx = x_i - x[j]
+    dy = y_i - y[j]
+    dz = z_i - z[j]
+    return dx, dy, dz, dx * dx + dy * dy + dz * dz
+
+
+@njit(cache=True, inline="always")
 def kernel_value(r, inv_h, sigma):
     """W(r, h) of the paper's Eq. 4."""
     q = r * inv_h

@@ -59,7 +59,7 @@ from numba import njit, prange
 
 from .equations import (ETA2_COEF, larger, monaghan_viscosity, tensile_coefficient, tensile_term,
                         xsph_factor)
-from .kernels import grad_factor, kernel_value
+from .kernels import grad_factor, kernel_value, separation
 from .state import BUFFER, FLUID, WALL
 
 #: The weight of a moving destination in the slab plan, in pair contributions, beside the
@@ -207,10 +207,7 @@ def symmetric_rates(
                     last = ends[i]
                     for k in range(listed, last):
                         j = np.uint64(sources[k])
-                        dx = x_i - x[j]
-                        dy = y_i - y[j]
-                        dz = z_i - z[j]
-                        r2 = dx * dx + dy * dy + dz * dz
+                        dx, dy, dz, r2 = separation(x_i, y_i, z_i, x, y, z, j)
                         if r2 >= support2 or r2 < tiny2:
                             continue
                         buffer_j = kind[j] == BUFFER

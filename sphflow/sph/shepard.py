@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .kernels import kernel_value
+from .kernels import kernel_value, separation
 from .state import FLUID, GONE, WALL
 
 
@@ -55,10 +55,7 @@ def shepard_sums(slab_edges, worker_start, slab_order, x, y, z, rho, mass, kind,
                 denominator_i = 0.0
                 for k in range(listed, last):
                     j = np.uint64(sources[k])
-                    dx = x_i - x[j]
-                    dy = y_i - y[j]
-                    dz = z_i - z[j]
-                    r2 = dx * dx + dy * dy + dz * dz
+                    r2 = separation(x_i, y_i, z_i, x, y, z, j)[3]
                     if r2 >= support2 or kind[j] == WALL or kind[j] == GONE:
                         continue
                     w = kernel_value(np.sqrt(r2), inv_h, sigma)
