@@ -43,7 +43,7 @@ import math
 
 from numba import njit, prange
 
-from .kernels import grad_factor, kernel_value, separation
+from .kernels import grad_factor, kernel_value
 from .state import FLUID, GONE
 
 #: eta^2 = 0.01 h^2 keeps mu_ij finite when two particles nearly coincide (the paper's Eq. 3).
@@ -177,7 +177,10 @@ def fluid_particle(
             for yc in range(y_first, y_last + 1):
                 row = offset + (zc * ncy + yc) * ncx
                 for j in range(cell_start[row + x_first], cell_start[row + x_last + 1]):
-                    dx, dy, dz, r2 = separation(x_i, y_i, z_i, x, y, z, j)
+                    dx = x_i - x[j]
+                    dy = y_i - y[j]
+                    dz = z_i - z[j]
+                    r2 = dx * dx + dy * dy + dz * dz
                     if r2 >= support2 or r2 < tiny2:
                         continue
                     count_i += 1
@@ -264,7 +267,10 @@ def wall_particle(i, x, y, z, vx, vy, vz, mass, cell, cell_start, ncx, ncy, ncz,
         for yc in range(y_first, y_last + 1):
             row = (zc * ncy + yc) * ncx
             for j in range(cell_start[row + x_first], cell_start[row + x_last + 1]):
-                dx, dy, dz, r2 = separation(x_i, y_i, z_i, x, y, z, j)
+                dx = x_i - x[j]
+                dy = y_i - y[j]
+                dz = z_i - z[j]
+                r2 = dx * dx + dy * dy + dz * dz
                 if r2 >= support2:
                     continue
                 count_i += 1
@@ -310,9 +316,11 @@ def shepard_particle(i, x, y, z, rho, mass, kind, cell, cell_start, ncx, ncy, nc
             # and particles removed this step (GONE, not yet sorted out, their density may be
             # NaN) are selected out, weight and density both, as 0 * NaN would not be 0
             for j in range(cell_start[row + x_first], cell_start[row + x_last + 1]):
-                r2 = separation(x_i, y_i, z_i, x, y, z, j)[3]
+                dx = x_i - x[j]
+                dy = y_i - y[j]
+                dz = z_i - z[j]
                 source = (j != i) & (kind[j] != GONE)
-                w = kernel_value(math.sqrt(r2), inv_h, sigma)
+                w = kernel_value(math.sqrt(dx * dx + dy * dy + dz * dz), inv_h, sigma)
                 w = w if source else 0.0
                 rho_j = rho[j] if source else 1.0
                 numerator += mass[j] * w

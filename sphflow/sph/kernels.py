@@ -38,7 +38,12 @@ def kernel_sigma(h: float, dims: int) -> float:
 @njit(cache=True, inline="always")
 def separation(x_i, y_i, z_i, x, y, z, j):
     """The separation r_i - r_j of destination i (its coordinates given) from source j, and its
-    square |r_i - r_j|^2, which the pair loops test against the support (2h)^2."""
+    square |r_i - r_j|^2, which the pair loops test against the support (2h)^2.
+
+    For the CPU's pair-list loops only (pair_loop, shepard). The per-particle bodies of
+    :mod:`.equations` write it out: the CUDA backend compiles them as device functions, and in
+    numba's CUDA simulator, where CI tests that backend, each device-function call is a Python
+    call, which made those tests 4x slower."""
     dx = x_i - x[j]
     dy = y_i - y[j]
     dz = z_i - z[j]

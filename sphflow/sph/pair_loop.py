@@ -98,18 +98,29 @@ def plan_slabs(cell_start: np.ndarray, layer_cells: int, n_layers: int, reach: i
     thickness = 2 * max(reach, 1)
     if work is None:
         work = layer_work(cell_start, layer_cells, n_layers)
-    work = np.cumsum(work)
-    total = work[-1] if n_layers else 0.0
     n_slabs = max(1, min(n_layers // thickness, 8 * n_threads))
-    edges = [0]
+    return slab_edges_by_work(np.cumsum(np.asarray(work, dtype=np.float64)), n_layers, thickness, n_slabs)
+
+
+@njit(cache=True)
+def slab_edges_by_work(cumulative_work, n_layers, thickness, n_slabs):
+    """:func:`plan_slabs`'s cut (compiled: it runs every step, over every layer): a slab ends
+    after the first layer at least ``thickness`` layers into it where the cumulative work
+    reaches its share, k / n_slabs of the total for the k-th edge."""
+    total = cumulative_work[-1] if n_layers else 0.0
+    # at most n_slabs + 1 cuts when there is work, one every `thickness` layers when there is none
+    edges = np.empty(max(n_slabs, n_layers) + 3, dtype=np.int64)
+    edges[0] = 0
+    count = 1
     for layer in range(n_layers):
-        thick_enough = layer + 1 - edges[-1] >= thickness
-        if thick_enough and work[layer] >= total * len(edges) / n_slabs and layer + 1 < n_layers:
-            edges.append(layer + 1)
-    if n_layers - edges[-1] < thickness and len(edges) > 1:
-        edges.pop()  # the last slab would be too thin: merge it into the one before
-    edges.append(n_layers)
-    return np.asarray(edges, dtype=np.int64)
+        thick_enough = layer + 1 - edges[count - 1] >= thickness
+        if thick_enough and cumulative_work[layer] >= total * count / n_slabs and layer + 1 < n_layers:
+            edges[count] = layer + 1
+            count += 1
+    if n_layers - edges[count - 1] < thickness and count > 1:
+        count -= 1  # the last slab would be too thin: merge it into the one before
+    edges[count] = n_layers
+    return edges[: count + 1].copy()
 
 
 def assign_slabs(edges: np.ndarray, work: np.ndarray, n_threads: int) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
@@ -121,21 +132,26 @@ def assign_slabs(edges: np.ndarray, work: np.ndarray, n_threads: int) -> tuple[t
     one slab apart.
     """
     n_workers = max(1, int(n_threads))
-    cumulative = np.concatenate([[0.0], np.cumsum(work)])
+    cumulative = np.concatenate([[0.0], np.cumsum(np.asarray(work, dtype=np.float64))])
     slab_work = cumulative[edges[1:]] - cumulative[edges[:-1]]
-    schedule = []
-    for colour in (0, 1):
-        slabs = np.arange(colour, len(edges) - 1, 2)
-        loads = np.zeros(n_workers)
-        owner = np.empty(len(slabs), dtype=np.int64)
-        for k in np.argsort(-slab_work[slabs], kind="stable"):
-            w = int(np.argmin(loads))
-            owner[k] = w
-            loads[w] += slab_work[slabs[k]]
-        by_worker = np.argsort(owner, kind="stable")
-        starts = np.searchsorted(owner[by_worker], np.arange(n_workers + 1)).astype(np.int64)
-        schedule.append((starts, slabs[by_worker].astype(np.int64)))
-    return tuple(schedule)
+    return tuple(colour_schedule(slab_work, colour, n_workers) for colour in (0, 1))
+
+
+@njit(cache=True)
+def colour_schedule(slab_work, colour, n_workers):
+    """(worker_start, slab_order) of one colour's slabs by LPT (:func:`assign_slabs`; compiled:
+    it runs every step). Ties go to the earlier slab and the lower worker, as stable sorts and
+    argmin give them."""
+    slabs = np.arange(colour, slab_work.shape[0], 2)
+    loads = np.zeros(n_workers)
+    owner = np.empty(slabs.shape[0], dtype=np.int64)
+    for k in np.argsort(-slab_work[slabs], kind="mergesort"):
+        w = np.argmin(loads)
+        owner[k] = w
+        loads[w] += slab_work[slabs[k]]
+    by_worker = np.argsort(owner, kind="mergesort")
+    starts = np.searchsorted(owner[by_worker], np.arange(n_workers + 1)).astype(np.int64)
+    return starts, slabs[by_worker].astype(np.int64)
 
 
 @njit(parallel=True, fastmath=True, error_model="numpy", cache=True)
