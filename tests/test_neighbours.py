@@ -53,15 +53,19 @@ def test_order_is_the_stable_argsort_of_the_keys(sorted_case):
 
 def test_every_carried_array_travels_with_its_particle(sorted_case):
     state, grid, before, keys, n_used = sorted_case
-    moved_from = state.pid  # pid was arange, so it is the old slot
+    moved_from = state.pid[:n_used]  # pid was arange, so it is the old slot
     for name, old in before.items():
-        np.testing.assert_array_equal(getattr(state, name), old[moved_from], err_msg=name)
+        np.testing.assert_array_equal(getattr(state, name)[:n_used], old[moved_from], err_msg=name)
 
 
-def test_parked_tail_is_left_as_it_was(sorted_case):
+def test_parked_tail_keeps_its_kind_and_pid(sorted_case):
+    """The slots after the last particle that is not GONE keep what ParticleState.PARKED_KEEPS
+    names (the rest of a parked slot is undefined: the sort does not copy it)."""
     state, grid, before, keys, n_used = sorted_case
-    for name, old in before.items():
-        np.testing.assert_array_equal(getattr(state, name)[n_used:], old[n_used:], err_msg=name)
+    assert n_used < state.n_total
+    assert set(state.PARKED_KEEPS) == {"kind", "pid"}
+    for name in state.PARKED_KEEPS:
+        np.testing.assert_array_equal(getattr(state, name)[n_used:], before[name][n_used:], err_msg=name)
 
 
 def test_cell_table_gives_each_key_its_range(sorted_case):
@@ -89,8 +93,10 @@ def test_sorting_sorted_particles_changes_nothing(sorted_case):
     # every entry but the last, which counts the gone particles taking part (none now)
     np.testing.assert_array_equal(grid.cell_start[:-1], table[:-1])
     assert grid.cell_start[-1] == state.n_active
+    n = state.n_active  # no GONE particle takes part now; the parked slots keep PARKED_KEEPS
     for name, old in again.items():
-        np.testing.assert_array_equal(getattr(state, name), old, err_msg=name)
+        keep = slice(None) if name in state.PARKED_KEEPS else slice(0, n)
+        np.testing.assert_array_equal(getattr(state, name)[keep], old[keep], err_msg=name)
 
 
 @pytest.mark.parametrize("reach", [1, 2])

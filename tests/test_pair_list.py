@@ -209,3 +209,19 @@ def test_the_filter_checks_the_move_since_the_list(monkeypatch):
     np.testing.assert_array_equal(checked, fresh)
     assert not np.array_equal(stale, fresh)
     assert not np.array_equal(fresh, rho[:n])
+
+
+def test_the_parked_slots_floats_are_never_read(monkeypatch):
+    """The sort copies only a parked slot's kind and pid (ParticleState.PARKED_KEEPS), leaving its
+    other values as the spare buffer held them. A run that copies every carried array's tail
+    must follow the same trajectory bit for bit, through inflow slices placed in parked slots:
+    any code that read a parked value before writing it would part the two."""
+    from sphflow.sph.neighbours import occupied_length
+    from sphflow.sph.state import ParticleState
+
+    default, copying = build(PIPE), build(PIPE)
+    first_occupied = occupied_length(default.state.kind)
+    kept = run(default, 80)
+    assert occupied_length(default.state.kind) > first_occupied  # slices went into parked slots
+    monkeypatch.setattr(ParticleState, "PARKED_KEEPS", ParticleState.CARRIED + ("cell",))
+    assert_same_bits(kept, run(copying, 80))

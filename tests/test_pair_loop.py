@@ -18,7 +18,7 @@ from sphflow.api import build_simulation
 from sphflow.config import FluidConfig, NumericsConfig, RunConfig, TimeConfig, validate
 from sphflow.scenes import DamBreak2D, DamBreakObstacle, PipeBend
 from sphflow.sph.neighbours import CellGrid
-from sphflow.sph.pair_loop import assign_slabs, plan_slabs
+from sphflow.sph.pair_loop import assign_slabs, layer_work, plan_slabs, plan_step
 from sphflow.sph.state import BUFFER, FLUID, WALL
 
 RATES = ("ax", "ay", "az", "drho", "dt")
@@ -128,8 +128,9 @@ def test_cell_sort_keeps_every_particle_and_orders_by_kind_and_cell():
     # Random particles of every kind, GONE ones scattered among them and parked at the end (as
     # the recycled inflow leaves them): after the sort, each particle is present exactly once
     # (pid is a permutation), moving particles come first and walls next, each in cell order,
-    # GONE last; n_active counts the others, and cell_start brackets each key's range.
-    from sphflow.sph.neighbours import CellGrid, sort_by_cell
+    # GONE last; n_active counts the others, and cell_start brackets each key's range. A parked
+    # slot (after the last particle that is not GONE) keeps its kind and pid, not its position.
+    from sphflow.sph.neighbours import CellGrid, occupied_length, sort_by_cell
     from sphflow.sph.state import GONE, ParticleState
 
     rng = np.random.default_rng(3)
@@ -140,10 +141,12 @@ def test_cell_sort_keeps_every_particle_and_orders_by_kind_and_cell():
     state = ParticleState(pts[:, 0], pts[:, 1], pts[:, 2], 0.0, 0.0, 0.0, 1000.0, 1.0, kind)
     grid = CellGrid((0, 0, 0), (0.3, 0.3, 0.3), 0.04, 3, 2)
     before = {int(p): (tuple(pts[p]), int(kind[p])) for p in range(n + parked)}
+    used = occupied_length(state.kind)
     sort_by_cell(state, grid)
     assert sorted(state.pid.tolist()) == list(range(n + parked))
     for i, p in enumerate(state.pid):
-        assert (state.x[i], state.y[i], state.z[i]) == before[int(p)][0] and state.kind[i] == before[int(p)][1]
+        assert state.kind[i] == before[int(p)][1]
+        assert i >= used or (state.x[i], state.y[i], state.z[i]) == before[int(p)][0]
     keep = int(np.count_nonzero(kind != GONE))
     assert state.n_active == keep and np.all(state.kind[keep:] == GONE) and np.all(state.kind[:keep] != GONE)
     keys = state.cell[:keep]
@@ -287,6 +290,29 @@ def test_slab_assignment_takes_each_slab_once_and_balances_the_threads():
     starts, order = assign_slabs(np.arange(len(bench_like) + 1), bench_like, 2)[0]
     loads = [bench_like[order[starts[w]:starts[w + 1]]].sum() for w in range(2)]
     assert max(loads) / min(loads) < 1.1
+
+
+def test_the_steps_compiled_plan_is_the_plan_of_the_three_functions():
+    # Simulation._sort takes its plan from plan_step, one compiled call; it must give the edges
+    # and schedules of layer_work, plan_slabs and assign_slabs exactly, with and without pair
+    # counts, empty stretches and layers, and thread counts that leave workers idle.
+    rng = np.random.default_rng(11)
+    for case in range(300):
+        n_layers = int(rng.integers(1, 160))
+        layer_cells = int(rng.integers(1, 9))
+        reach, threads = int(rng.integers(1, 3)), int(rng.integers(1, 5))
+        counts = rng.integers(0, 4, 2 * layer_cells * n_layers) * (rng.random(2 * layer_cells * n_layers) < 0.6)
+        if case % 3 == 0:
+            counts[: len(counts) // 3] = 0
+        cell_start = np.concatenate([[0], np.cumsum(counts), [counts.sum()]]).astype(np.int32)
+        pairs = rng.integers(0, 500, n_layers) if case % 2 else np.zeros(n_layers, dtype=np.int64)
+        work = layer_work(cell_start, layer_cells, n_layers, pairs)
+        edges = plan_slabs(cell_start, layer_cells, n_layers, reach, threads, work)
+        schedule = assign_slabs(edges, work, threads)
+        got_edges, *got = plan_step(cell_start, layer_cells, n_layers, pairs, reach, threads)
+        np.testing.assert_array_equal(got_edges, edges)
+        for expected, actual in zip([a for colour in schedule for a in colour], got):
+            np.testing.assert_array_equal(actual, expected)
 
 
 def test_the_loop_counts_each_layers_pairs_for_the_next_plan():

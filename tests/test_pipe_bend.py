@@ -122,7 +122,7 @@ def test_particle_and_mass_balance_is_exact(mode):
     total = st.n_total
     fluid0 = st.count(FLUID)
     walls0 = st.count(WALL)
-    mass = st.mass.copy()
+    mass = st.mass[st.kind != GONE].copy()
     sim.run(0.06)
     kinds = st.kind[: st.n_total]
     fluid = int(np.count_nonzero(kinds == FLUID))
@@ -130,7 +130,8 @@ def test_particle_and_mass_balance_is_exact(mode):
     assert inflow.entered > 0 and outflow.left_outflow > 0
     assert fluid == fluid0 + inflow.entered - outflow.left_outflow - lost  # in - out = change
     assert int(np.count_nonzero(kinds == WALL)) == walls0 and st.n_total == total
-    assert np.all(st.mass == mass[0]) and np.all(mass == mass[0])
+    # every particle keeps the one mass (a parked GONE slot keeps only its kind and pid)
+    assert np.all(st.mass[: st.n_total][kinds != GONE] == mass[0]) and np.all(mass == mass[0])
     if mode == "preload":
         assert int(np.count_nonzero(kinds == GONE)) == outflow.left_outflow + lost
 

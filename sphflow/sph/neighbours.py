@@ -155,12 +155,13 @@ def counting_sort(n, cell, nkeys, cell_start, order):
 
 
 @njit(parallel=True, cache=True)
-def gather_into(a, order, n, out):
-    """out[:n] = a[order[:n]] and out[n:] = a[n:]."""
+def gather_into(a, order, n, out, with_tail):
+    """out[:n] = a[order[:n]], and out[n:] = a[n:] if ``with_tail``."""
     for k in prange(n):
         out[k] = a[order[k]]
-    for k in prange(n, a.shape[0]):
-        out[k] = a[k]
+    if with_tail:
+        for k in prange(n, a.shape[0]):
+            out[k] = a[k]
 
 
 @njit(cache=True)
@@ -185,8 +186,12 @@ def sort_by_cell(state, grid: CellGrid, lap=None) -> None:
 
     Each array is gathered into the spare buffer of its dtype, which then takes its place on
     ``state`` while the old array becomes the spare: one pass over memory instead of a gather
-    and a copy back. The spare must carry the parked tail too, so it is copied; while the pool
-    outnumbers the slots in use (early in a pipe-bend run) that copy is the larger part.
+    and a copy back. Of the parked tail only what a parked slot keeps
+    (``ParticleState.PARKED_KEEPS``: its kind and pid) is copied into the spare; its other
+    carried values are left as the spare held them, since whatever takes a slot from the pool
+    writes them all (open_boundaries.place_particle). Copying every array's tail cost about a
+    third of the reordering on the 7 mm bend (a third of its slots parked), and more while the
+    pool outnumbers the slots in use (early in a pipe-bend run).
     Code must not keep a reference to a carried array across a sort.
 
     ``lap(phase)``, when given, is called after each part (Simulation's phase profile).
@@ -204,7 +209,7 @@ def sort_by_cell(state, grid: CellGrid, lap=None) -> None:
              np.dtype(np.int32): state.scratch_i32}
     for name in state.CARRIED + ("cell",):
         a = getattr(state, name)
-        gather_into(a, state.order, n, spare[a.dtype])
+        gather_into(a, state.order, n, spare[a.dtype], name in state.PARKED_KEEPS)
         setattr(state, name, spare[a.dtype])
         spare[a.dtype] = a
     lap("sort: reorder arrays")

@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .integrator import mark_gone
 from .simulation import NumericalFailure
@@ -48,11 +48,12 @@ def is_released(kind_i, x_i, x_in):
     return kind_i == BUFFER and x_i >= x_in
 
 
-@njit(cache=True)
+@njit(parallel=True, cache=True)
 def release_buffer(n, kind, x, x_in):
-    """Turn buffer particles at or past x_in into fluid; returns how many."""
+    """Turn buffer particles at or past x_in into fluid; returns how many (each particle's
+    verdict is its own, and the count an integer sum, so the threads' order changes nothing)."""
     released = 0
-    for i in range(n):
+    for i in prange(n):
         if is_released(kind[i], x[i], x_in):
             kind[i] = FLUID
             released += 1
@@ -67,11 +68,12 @@ def is_past_outflow(kind_i, x_i, y_i, z_i, px, py, pz, nx, ny, nz):
     return kind_i == FLUID and (x_i - px) * nx + (y_i - py) * ny + (z_i - pz) * nz > 0.0
 
 
-@njit(cache=True)
+@njit(parallel=True, cache=True)
 def remove_outflow(n, kind, x, y, z, vx, vy, vz, px, py, pz, nx, ny, nz):
-    """Mark fluid with (r - p_out) . n_out > 0 as GONE; returns how many."""
+    """Mark fluid with (r - p_out) . n_out > 0 as GONE; returns how many (in parallel, as
+    :func:`release_buffer`)."""
     removed = 0
-    for i in range(n):
+    for i in prange(n):
         if is_past_outflow(kind[i], x[i], y[i], z[i], px, py, pz, nx, ny, nz):
             mark_gone(i, kind, vx, vy, vz)  # it leaves by the outflow
             removed += 1

@@ -79,11 +79,23 @@ def layer_work(cell_start: np.ndarray, layer_cells: int, n_layers: int, layer_pa
     next evaluation's well. Each moving particle adds its scan (SCAN_COST_IN_PAIRS). Without
     counts (the first step), the moving particles alone.
     """
-    bounds = np.arange(n_layers + 1) * layer_cells
-    work = SCAN_COST_IN_PAIRS * np.diff(cell_start[bounds]).astype(np.float64)
-    if layer_pairs is not None:
-        work += layer_pairs
+    pairs = np.zeros(n_layers, dtype=np.int64) if layer_pairs is None else np.asarray(layer_pairs)
+    return _layer_work(cell_start, layer_cells, n_layers, pairs)
+
+
+@njit(cache=True)
+def _layer_work(cell_start, layer_cells, n_layers, layer_pairs):
+    work = np.empty(n_layers)
+    for layer in range(n_layers):
+        moving = cell_start[(layer + 1) * layer_cells] - cell_start[layer * layer_cells]
+        work[layer] = SCAN_COST_IN_PAIRS * moving + layer_pairs[layer]
     return work
+
+
+@njit(cache=True)
+def _slab_count(n_layers, thickness, n_threads):
+    """Aim at 4 slabs per thread per colour, so that the schedule has pieces to balance."""
+    return max(1, min(n_layers // thickness, 8 * n_threads))
 
 
 def plan_slabs(cell_start: np.ndarray, layer_cells: int, n_layers: int, reach: int, n_threads: int,
@@ -98,8 +110,8 @@ def plan_slabs(cell_start: np.ndarray, layer_cells: int, n_layers: int, reach: i
     thickness = 2 * max(reach, 1)
     if work is None:
         work = layer_work(cell_start, layer_cells, n_layers)
-    n_slabs = max(1, min(n_layers // thickness, 8 * n_threads))
-    return slab_edges_by_work(np.cumsum(np.asarray(work, dtype=np.float64)), n_layers, thickness, n_slabs)
+    return slab_edges_by_work(np.cumsum(np.asarray(work, dtype=np.float64)), n_layers, thickness,
+                              _slab_count(n_layers, thickness, n_threads))
 
 
 @njit(cache=True)
@@ -132,9 +144,32 @@ def assign_slabs(edges: np.ndarray, work: np.ndarray, n_threads: int) -> tuple[t
     one slab apart.
     """
     n_workers = max(1, int(n_threads))
-    cumulative = np.concatenate([[0.0], np.cumsum(np.asarray(work, dtype=np.float64))])
-    slab_work = cumulative[edges[1:]] - cumulative[edges[:-1]]
+    slab_work = _slab_work(np.asarray(edges, dtype=np.int64), np.asarray(work, dtype=np.float64))
     return tuple(colour_schedule(slab_work, colour, n_workers) for colour in (0, 1))
+
+
+@njit(cache=True)
+def _slab_work(edges, work):
+    cumulative = np.zeros(work.shape[0] + 1)
+    cumulative[1:] = np.cumsum(work)
+    return cumulative[edges[1:]] - cumulative[edges[:-1]]
+
+
+@njit(cache=True)
+def plan_step(cell_start, layer_cells, n_layers, layer_pairs, reach, n_threads):
+    """The step's whole plan in one compiled call: :func:`layer_work`, :func:`plan_slabs` and
+    :func:`assign_slabs` in turn, the same edges and schedules. One call, because between the
+    step's parallel regions each small call costs several times its isolated time (the three
+    took 27-36 us after a parallel region against 8-12 us for this one, on the 7 mm bend).
+    Returns (edges, worker_start and slab_order of colour 0, of colour 1)."""
+    work = _layer_work(cell_start, layer_cells, n_layers, layer_pairs)
+    thickness = 2 * max(reach, 1)
+    edges = slab_edges_by_work(np.cumsum(work), n_layers, thickness, _slab_count(n_layers, thickness, n_threads))
+    slab_work = _slab_work(edges, work)
+    n_workers = max(1, n_threads)
+    start0, order0 = colour_schedule(slab_work, 0, n_workers)
+    start1, order1 = colour_schedule(slab_work, 1, n_workers)
+    return edges, start0, order0, start1, order1
 
 
 @njit(cache=True)

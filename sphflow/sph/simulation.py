@@ -20,7 +20,7 @@ from .integrator import corrector_and_final, predictor, remove_lost_fluid, save_
 from .kernels import kernel_sigma, kernel_value
 from .neighbours import CELLS_PER_SUPPORT, CellGrid, sort_by_cell
 from .pair_list import WHOLE_STEP_SKIN, PairList, largest_displacement, largest_fluid_sound, largest_speed
-from .pair_loop import assign_slabs, clear_rates, clear_xsph, finish_rates, layer_work, plan_slabs, symmetric_rates
+from .pair_loop import clear_rates, clear_xsph, finish_rates, plan_step, symmetric_rates
 from .shepard import filtered_density, own_terms, shepard_sums
 from .state import FLUID, ParticleState
 
@@ -116,10 +116,8 @@ class Simulation:
         pairs = getattr(self, "layer_pairs", None)  # absent in checkpoints of older versions
         if pairs is None or len(pairs) != g.n2:
             pairs = self.layer_pairs = np.zeros(g.n2, dtype=np.int64)
-        threads = numba.get_num_threads()
-        work = layer_work(g.cell_start, g.n0 * g.n1, g.n2, pairs)
-        self.slabs = plan_slabs(g.cell_start, g.n0 * g.n1, g.n2, g.reach, threads, work)
-        self.slab_schedule = assign_slabs(self.slabs, work, threads)
+        self.slabs, *schedule = plan_step(g.cell_start, g.n0 * g.n1, g.n2, pairs, g.reach, numba.get_num_threads())
+        self.slab_schedule = (tuple(schedule[:2]), tuple(schedule[2:]))
         self._lap("sort: slab plan")
 
     def _rates(self, for_time_step: bool = False, moved_since_list: float = math.inf,

@@ -29,6 +29,10 @@ class ParticleState:
     #: each into a spare buffer that then replaces it (neighbours.sort_by_cell), so read them
     #: from the state after each sort; a reference kept across a step goes stale.
     CARRIED = ("x", "y", "z", "vx", "vy", "vz", "rho", "mass", "kind", "pid")
+    #: What a parked slot (GONE, after the last particle that is not) keeps through a sort. Its
+    #: other carried values are undefined: the sort does not copy them (neighbours.sort_by_cell),
+    #: and whatever takes a slot from the pool writes them all (open_boundaries.place_particle).
+    PARKED_KEEPS = ("kind", "pid")
 
     def __init__(self, x, y, z, vx, vy, vz, rho, mass, kind):
         n = len(x)
