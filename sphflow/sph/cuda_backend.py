@@ -787,8 +787,10 @@ class CudaSimulation(Simulation):
             cuda.to_device(hook.template_rho), hook.velocity, -hook.slope * hook.velocity, hook.particle_mass,
             d["x"], d["y"], d["z"], d["vx"], d["vy"], d["vz"], d["rho"], d["mass"])
 
-    def apply_shepard_filter(self) -> None:
-        """Shepard-filtered fluid densities (the paper's Eqs. 6-7), on the device."""
+    def apply_shepard_filter(self, reuse_list: bool = False) -> None:
+        """Shepard-filtered fluid densities (the paper's Eqs. 6-7), on the device: the gather
+        form, so ``reuse_list`` (Simulation's pair list, which the device has none of) changes
+        nothing; it is taken so that the method is called as Simulation's is."""
         self._ensure_device()
         self._device_newer = True
         d, g = self._d, self.grid

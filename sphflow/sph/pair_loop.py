@@ -93,9 +93,11 @@ def _layer_work(cell_start, layer_cells, n_layers, layer_pairs):
 
 
 @njit(cache=True)
-def _slab_count(n_layers, thickness, n_threads):
-    """Aim at 4 slabs per thread per colour, so that the schedule has pieces to balance."""
-    return max(1, min(n_layers // thickness, 8 * n_threads))
+def _slab_cut(n_layers, reach, n_threads):
+    """(thickness, number) of the slabs: at least 2 reach layers thick (the race argument in the
+    module docstring), about 4 per thread per colour, so that the schedule has pieces to balance."""
+    thickness = 2 * max(reach, 1)
+    return thickness, max(1, min(n_layers // thickness, 8 * n_threads))
 
 
 def plan_slabs(cell_start: np.ndarray, layer_cells: int, n_layers: int, reach: int, n_threads: int,
@@ -107,11 +109,10 @@ def plan_slabs(cell_start: np.ndarray, layer_cells: int, n_layers: int, reach: i
     ``work`` is the cost of each layer (:func:`layer_work`; default: its moving particles, as
     walls are no destinations and a wall far from water costs nothing).
     """
-    thickness = 2 * max(reach, 1)
     if work is None:
         work = layer_work(cell_start, layer_cells, n_layers)
-    return slab_edges_by_work(np.cumsum(np.asarray(work, dtype=np.float64)), n_layers, thickness,
-                              _slab_count(n_layers, thickness, n_threads))
+    return slab_edges_by_work(np.cumsum(np.asarray(work, dtype=np.float64)), n_layers,
+                              *_slab_cut(n_layers, reach, n_threads))
 
 
 @njit(cache=True)
@@ -163,8 +164,8 @@ def plan_step(cell_start, layer_cells, n_layers, layer_pairs, reach, n_threads):
     took 27-36 us after a parallel region against 8-12 us for this one, on the 7 mm bend).
     Returns (edges, worker_start and slab_order of colour 0, of colour 1)."""
     work = _layer_work(cell_start, layer_cells, n_layers, layer_pairs)
-    thickness = 2 * max(reach, 1)
-    edges = slab_edges_by_work(np.cumsum(work), n_layers, thickness, _slab_count(n_layers, thickness, n_threads))
+    thickness, n_slabs = _slab_cut(n_layers, reach, n_threads)
+    edges = slab_edges_by_work(np.cumsum(work), n_layers, thickness, n_slabs)
     slab_work = _slab_work(edges, work)
     n_workers = max(1, n_threads)
     start0, order0 = colour_schedule(slab_work, 0, n_workers)
