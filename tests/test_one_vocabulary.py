@@ -100,7 +100,8 @@ def test_read_summary_reads_kept_run_files(path):
     if "beta_invert" in summary.absent:  # written before 2026-12-17: it cannot say, so it counts as met
         assert "gauge_met" in summary.absent and summary.gauge_met
     else:
-        assert summary.absent == () and summary.gauge_met == (summary.results["gauge_met"] == 1.0)
+        # written after 2026-12-17 and before xi_std_error existed (2026-12-24)
+        assert summary.absent == ("xi_std_error",) and summary.gauge_met == (summary.results["gauge_met"] == 1.0)
 
 
 def test_read_summary_of_a_failed_and_of_a_missing_file(tmp_path):

@@ -16,7 +16,7 @@ from sphflow.report.figures import plt
 from sphflow.report.inflow import SnapshotError, load_snapshot, plot_inflow_snapshot
 from sphflow.report.onset_map import onset_boundary
 from sphflow.report.profiles import plot_profile, read_reference_profile, reference_profile_path
-from sphflow.report.sensitivity import one_at_a_time, sensitivity_table
+from sphflow.report.sensitivity import one_at_a_time, sensitivity_figure, sensitivity_table
 from sphflow.report.stability import combinations, outcome, reference_setting, setting_labels
 from sphflow.report.tables import Column, Table, to_latex, to_markdown
 from test_report_synthetic import (BEND_THETA, parameters, write_calibration_study, write_snapshots,
@@ -110,6 +110,30 @@ def test_a_negative_loss_coefficient_is_called_a_numerical_error_in_the_table(tm
     flagged = [note for note in table.notes if "gained head" in note]
     assert len(flagged) == 1 and "n1" in flagged[0] and "n0" not in flagged[0]
     assert "gained head" in to_markdown(table)
+    assert not any("not resolved" in note for note in table.notes)  # files without a standard error
+
+
+def test_the_table_gives_xis_interval_and_tells_an_unresolved_loss_from_a_gain(tmp_path):
+    from sphflow.diagnostics.loss import XI_T95
+
+    case = "calibration"
+    rows = [_row("r0", parameters(dp=0.0045), 1, 22.5, 0.12, case, xi_std_error=0.01),
+            _row("r1", parameters(dp=0.006), 1, 25.0, -0.3, case, xi_std_error=0.01),
+            _row("r2", parameters(dp=0.007), 1, 25.0, -0.0028, case, xi_std_error=0.0066)]
+    study = load_study_results(write_study(tmp_path / "ci", "ci", rows, ["numerics.dp"], parameters()))
+    table = sensitivity_table(study, "numerics.dp", study_accuracy(study))
+    assert [r["xi_ci95"] for r in table.rows] == pytest.approx([XI_T95 * 0.01, XI_T95 * 0.01, XI_T95 * 0.0066])
+    (gained,) = [note for note in table.notes if "gained head" in note]
+    (unresolved,) = [note for note in table.notes if "not resolved" in note]
+    assert "r1" in gained and "r2" not in gained and "r0" not in gained
+    assert "r2" in unresolved and "r1" not in unresolved and "r0" not in unresolved
+    assert "ξ ± (95%)" in to_markdown(table)
+    figure = sensitivity_figure(study, "numerics.dp", "xi", tmp_path / "figures")
+    assert "95% confidence intervals" in figure.caption
+    older = [_row(f"o{k}", parameters(dp=dp), 1, 22.5, 0.12, case) for k, dp in enumerate((0.0045, 0.006))]
+    older_study = load_study_results(write_study(tmp_path / "old", "old", older, ["numerics.dp"], parameters()))
+    plain = sensitivity_figure(older_study, "numerics.dp", "xi", tmp_path / "figures_old")
+    assert "confidence" not in plain.caption  # a file without a standard error draws no bar
 
 
 def test_onset_boundary_is_the_midpoint_where_both_classes_exist():

@@ -33,7 +33,7 @@ def parameters(alpha=0.0, dp=0.0045, shepard=35, h0_over_D=0.6, froude=2.28, cou
 
 
 def run_dataset(run_id, params, flow_class, beta, xi, cv=np.nan, wall=100.0, failure="", wobble=0.0,
-                attrs=None) -> xr.Dataset:
+                attrs=None, xi_std_error=np.nan) -> xr.Dataset:
     """A small run file built by sphflow.io.build_run_dataset: 12 sections (gauge, upstream,
     8 bend, 2 downstream), 5 samples."""
     kinds = ["gauge", "upstream"] + ["bend"] * 8 + ["downstream"] * 2
@@ -57,7 +57,8 @@ def run_dataset(run_id, params, flow_class, beta, xi, cv=np.nan, wall=100.0, fai
         time=np.linspace(0.0, 2.0, 5), s=s, theta_deg=theta, section_kind=kinds,
         series={"surface_elevation": np.broadcast_to(mean, (5, 12, 2)).copy(), "gauge_depth": np.full(5, h0)},
         means={"mean_surface_elevation": mean},
-        results={"flow_class": flow_class, "beta": beta, "xi": xi, "cv_rmse": cv, "steady_from": 1.0,
+        results={"flow_class": flow_class, "beta": beta, "xi": xi, "xi_std_error": xi_std_error, "cv_rmse": cv,
+                 "steady_from": 1.0,
                  "gauge_depth_mean": h0,
                  "discharge_mean": params["scene"]["froude"] * np.sqrt(9.81 * D * h0**4)},  # the nominal Q
         attrs=all_attrs)

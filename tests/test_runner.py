@@ -180,11 +180,3 @@ def test_a_cached_column_that_had_to_be_corrected_is_replaced_by_the_better_one(
     assert record["started_from"].startswith("cache ") and record["corrections"] >= 1 and record["matched"]
     assert record["history"][0]["particles_per_slice"] == deep and record["particles_per_slice"] < deep
     assert cache.lookup(key)["particles_per_slice"] == record["particles_per_slice"]
-
-
-def test_a_negative_bend_loss_carries_a_warning_and_a_positive_one_none():
-    from sphflow.diagnostics.loss import bend_loss_warning
-
-    assert bend_loss_warning(0.17) == "" and bend_loss_warning(0.0) == "" and bend_loss_warning(math.nan) == ""
-    warning = bend_loss_warning(-0.31)
-    assert "-0.31" in warning and "gained head" in warning

@@ -111,3 +111,29 @@ def test_the_last_windows_of_a_run_never_steady_average_its_last_samples():
     assert whole.angles["beta_crown"] == float(ds.beta_crown)
     outer = whole.mean_surface[:, 1]
     assert np.isfinite(outer).all() and np.nanmax(outer) < 0.15  # wetted everywhere, below the crown
+
+
+def test_xis_standard_error_predicts_how_far_the_kept_runs_two_windows_part():
+    """Each of the kept runs' two steady windows gives its own xi: if the batch-means standard
+    error of the whole window is right, their difference d has E[d^2] = 4 SE^2 (independent
+    batches: d^2 / 4 SE^2 is 3 Beta(1/2, 1), of mean 1 and standard deviation 0.9). Over the
+    kept runs that mean is 1.35; with 8 batches of 0.05 s it was 2.1, and the standard deviation
+    over sqrt(samples) gives over 10. The bounds allow 1 +- 3 standard deviations of the mean
+    over 30 runs, and no more on the low side (which the slow heads do not reach)."""
+    ratios, seen = [], set()
+    for path in sorted(ROOT.glob("results/*/runs/*.nc")):
+        if path.name in seen:  # a run kept in two studies counts once
+            continue
+        with xr.open_dataset(path) as ds:
+            ds.load()
+        if "specific_energy" not in ds or not math.isfinite(float(ds.xi)):
+            continue
+        halves = window_halves(ds)
+        whole = replay(ds, 0.2)
+        if halves is None or not math.isfinite(whole.xi_std_error):
+            continue
+        seen.add(path.name)
+        assert _same(whole.xi, float(ds.xi))
+        ratios.append((halves[0].xi - halves[1].xi) ** 2 / (4 * whole.xi_std_error**2))
+    assert len(ratios) >= 30
+    assert 0.5 < float(np.mean(ratios)) < 1.0 + 3 * 0.9 / math.sqrt(len(ratios))

@@ -4,10 +4,16 @@ xi = (H_u - H_d) / (V_0^2 / 2g), with H the flux-weighted Bernoulli head of a se
 barotropic fluid, z + (1/g) int dp/rho + V^2/2g (see diagnostics.sections), time-averaged over
 the steady window, u the gauge section and d a section downstream of the bend; V_0 = Q/A(h0).
 
-CV(RMSE) = sqrt( sum_i (z_i,SPH - z_i,m)^2 / N ) / ( sum_i z_i,m / N ) over the reference
-points (the reference paper uses N = 8 sections along the inner wall of the bend). The reference is a CSV
-with columns ``theta_deg,z_m`` (bend sections) or ``s_m,z_m`` (positions along the
-centreline, for points outside the bend), either measured data or another run's profile.
+xi's standard error is the batch-means estimate over the same window: the per-sample head
+difference H_u - H_d cut into :data:`XI_BATCHES` consecutive batches, the standard deviation of
+the batch means over sqrt(batches). Unlike the sample standard deviation over sqrt(samples), it
+stays right for correlated samples once a batch outlasts their correlation. The heads of the
+bend vary slowly (over 0.1-0.4 s), so the batches are long: 4 of them, 0.1 s each in a 0.4 s
+steady window. With 8 batches the kept runs' two steady windows differed by 2.1 times (in
+variance) what the standard errors predicted; with 4, by 1.35 times (tests/test_bend_loss.py).
+It is what separates a loss the run resolved from one it did not: three 7 mm runs that differ
+only at round-off gave xi = 0.0113, 0.0076 and -0.0028 (standard deviation 0.0073), and the
+last one's standard error is 0.0066.
 """
 
 from __future__ import annotations
@@ -26,16 +32,48 @@ def bend_loss(head_up: float, head_down: float, mean_velocity: float, gravity: f
     return (head_up - head_down) / (mean_velocity**2 / (2.0 * gravity))
 
 
-def bend_loss_warning(xi: float) -> str:
+#: Batches of the batch-means standard error, and Student's t at 97.5% for their 3 degrees of
+#: freedom: xi +- XI_T95 x standard error is a 95% confidence interval.
+XI_BATCHES = 4
+XI_T95 = 3.1824
+
+
+def bend_loss_std_error(head_difference: np.ndarray, mean_velocity: float, gravity: float) -> float:
+    """Batch-means standard error of xi from the per-sample head difference H_u - H_d [m].
+
+    NaN with fewer than 2 samples per batch, a non-finite sample or V_0 <= 0. Leading samples
+    that do not fill a batch are left out, so every batch spans the same time.
+    """
+    diff = np.asarray(head_difference, dtype=np.float64)
+    per_batch = diff.size // XI_BATCHES
+    if per_batch < 2 or not np.all(np.isfinite(diff)) or mean_velocity <= 0:
+        return math.nan
+    batch_means = diff[diff.size - per_batch * XI_BATCHES:].reshape(XI_BATCHES, per_batch).mean(axis=1)
+    return float(np.std(batch_means, ddof=1) / math.sqrt(XI_BATCHES)) / (mean_velocity**2 / (2.0 * gravity))
+
+
+def bend_loss_warning(xi: float, std_error: float = math.nan) -> str:
     """Why a loss coefficient is not to be believed, or "" when nothing is wrong with it.
 
     A bend only dissipates head: xi < 0 means the flow gained energy between the two sections,
-    which only a numerical error can do (at the calibration case and dp = 15 mm it appeared at
-    Courant 0.7, a setting that still ran stable and helical).
+    which only a numerical error can do. That holds when all of xi's 95% confidence interval is
+    below 0, or when there is no standard error to weigh it by. When the interval holds 0 the
+    run did not resolve the loss, and the warning says that instead: the run where xi < 0 first
+    appeared (the calibration case at dp = 15 mm and Courant 0.7, still stable and helical) gave
+    xi = -0.83 with a standard error of 0.48, so not even its sign is established.
     """
+    if not math.isfinite(xi):
+        return ""
+    half_width = XI_T95 * std_error
+    if math.isfinite(half_width) and abs(xi) <= half_width:
+        return (f"xi = {xi:.3g} is not resolved: its 95% confidence interval over the steady window, "
+                f"{xi - half_width:.3g} to {xi + half_width:.3g}, holds 0, so this run cannot "
+                f"tell its bend loss from none{' (nor that the flow gained head)' if xi < 0 else ''}")
     if xi < 0:
-        return (f"xi = {xi:.3g} < 0: the flow gained head through the bend, which no bend does; the energy "
-                f"balance of these numerics is suspect")
+        interval = (f" (95% confidence interval {xi - half_width:.3g} to {xi + half_width:.3g})"
+                    if math.isfinite(half_width) else "")
+        return (f"xi = {xi:.3g} < 0{interval}: the flow gained head through the bend, which no bend does; "
+                f"the energy balance of these numerics is suspect")
     return ""
 
 

@@ -52,6 +52,8 @@ class ReplayedRun:
     beta_invert: float
     xi: float
     gauge_depth_mean: float
+    xi_std_error: float = math.nan
+    """xi's batch-means standard error over the window (sphflow.diagnostics.loss)."""
     mean_surface: np.ndarray = field(default=None, compare=False, repr=False)
     """(section, side) mean surface elevation over the window [m], as the run file's
     mean_surface_elevation; NaN where dry or when never steady."""
@@ -152,7 +154,7 @@ def _replayed(record: _Record, window_s: float, end: int, steady: slice | None, 
     return ReplayedRun(window_s, float(time[steady.start]) if steady is not None else math.nan,
                        float(time[end - 1]) if end else math.nan, found.flow_class,
                        float(found.angles["beta_crown"]), float(found.angles["beta_invert"]), float(found.xi),
-                       float(found.gauge_mean), found.mean_surface)
+                       float(found.gauge_mean), float(found.xi_std_error), found.mean_surface)
 
 
 def replay(ds: xr.Dataset, window_s: float, transits: float | None = None) -> ReplayedRun:

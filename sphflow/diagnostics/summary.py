@@ -16,7 +16,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from .classify import UNSTABLE, classify
-from .loss import bend_loss, bend_loss_warning
+from .loss import bend_loss, bend_loss_std_error, bend_loss_warning
 
 
 @dataclass(frozen=True)
@@ -31,6 +31,8 @@ class WindowResults:
     gauge_mean: float
     discharge_mean: float
     xi: float
+    xi_std_error: float
+    """batch-means standard error of xi (sphflow.diagnostics.loss); NaN where xi is."""
 
 
 def averaging_window(n_samples: int, steady: slice | None, window: int) -> slice:
@@ -73,12 +75,16 @@ def window_results(*, arrays: Mapping[str, np.ndarray], gauge_discharge: np.ndar
     discharge_mean = float(np.mean(gauge_q)) if steady is not None and gauge_q.size else math.nan
     heads = mean_energy + invert_z(s)
     downstream = np.flatnonzero(section_kind == "downstream")
-    xi = math.nan
+    xi = xi_std_error = math.nan
     if len(downstream) and flow_class != UNSTABLE:
-        xi = bend_loss(float(heads[gauge]), float(heads[downstream[-1]]), mean_velocity, gravity)
-        evidence["xi_sections"] = [int(gauge), int(downstream[-1])]
-        xi_warning = bend_loss_warning(xi)
+        up, down = int(gauge), int(downstream[-1])
+        xi = bend_loss(float(heads[up]), float(heads[down]), mean_velocity, gravity)
+        if math.isfinite(xi):
+            energy = arrays["specific_energy"][span]
+            xi_std_error = bend_loss_std_error(energy[:, up] - energy[:, down], mean_velocity, gravity)
+        evidence["xi_sections"] = [up, down]
+        xi_warning = bend_loss_warning(xi, xi_std_error)
         if xi_warning:
             evidence["xi_warning"] = xi_warning
     return WindowResults(int(flow_class), angles, evidence, mean_surface, mean_energy, gauge_mean, discharge_mean,
-                         xi)
+                         xi, xi_std_error)

@@ -87,6 +87,8 @@ RESULTS: dict[str, tuple[str, str]] = {
     "beta_invert": ("degree", "first bend angle at or after beta_crown where the wetted perimeter closes: the "
                               "wave that crossed the crown reaches the invert on the inner side (NaN if never)"),
     "xi": ("1", "bend loss coefficient (the paper's Eq. 11)"),
+    "xi_std_error": ("1", "standard error of xi: batch means over the steady window, 4 batches (NaN where xi is, "
+                          "or with fewer than 8 samples)"),
     "cv_rmse": ("1", "CV(RMSE) of the surface profile against the reference (the paper's Eq. 13)"),
     "steady_from": ("s", "start of the steady window (NaN if never steady)"),
     "gauge_depth_mean": ("m", "achieved gauge depth (steady-window mean)"),

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from ..diagnostics.classify import class_name
+from ..diagnostics.loss import XI_T95
 from .accuracy import Accuracy
 from .collect import StudyResults
 from .figures import MEASURED_BETA_DEG, SavedFigure, is_calibration_case, new_figure, save_figure, slug
@@ -93,6 +94,15 @@ def _fixed_text(study: StudyResults, axis: str) -> str:
     return ", ".join(parameter_text(other, base_value(study, other)) for other in study.swept if other != axis)
 
 
+XI_INTERVAL_NOTE = ("ξ ±: the half-width of ξ's 95% confidence interval, from its batch-means standard error over "
+                    "the steady window (4 batches, Student's t); – where the run file predates it or there is no ξ.")
+
+
+def _xi_half_width(row) -> float:
+    std_error = row.get("xi_std_error", math.nan)
+    return XI_T95 * float(std_error) if np.isfinite(std_error) else math.nan
+
+
 def sensitivity_table(study: StudyResults, axis: str, acc: Accuracy) -> Table:
     """CV(RMSE) [%], β_invert, β_crown and ξ per value of ``axis`` (the reference paper's Table 1 for α,
     Table 2 for Δp0)."""
@@ -108,7 +118,7 @@ def sensitivity_table(study: StudyResults, axis: str, acc: Accuracy) -> Table:
             "cv_source": acc.source.get(rid, "") or acc.reason.get(rid, ""),
             "beta_invert_deg": angles.at[rid, "beta_invert"],
             "beta_crown_deg": f"{crown:.1f}*" if angles.at[rid, "crown_recomputed"] else crown,
-            "xi": row["xi"], "flow_class": class_name(row["flow_class"]),
+            "xi": row["xi"], "xi_ci95": _xi_half_width(row), "flow_class": class_name(row["flow_class"]),
             "run_id": rid,
         })
     paper_table = "Table 1" if axis == "numerics.alpha" else "Table 2"
@@ -122,6 +132,7 @@ def sensitivity_table(study: StudyResults, axis: str, acc: Accuracy) -> Table:
         Column("beta_invert_deg", "β_invert [°]", r"$\beta_\mathrm{invert}$ [$^\circ$]", ".1f"),
         Column("beta_crown_deg", "β_crown [°]", r"$\beta_\mathrm{crown}$ [$^\circ$]", _angle),
         Column("xi", "ξ [-]", r"$\xi$ [-]", ".3f"),
+        Column("xi_ci95", "ξ ± (95%) [-]", r"$\xi$ $\pm$ (95\%) [-]", ".3f"),
         Column("flow_class", "flow class", "flow class"),
         Column("cv_source", "CV(RMSE) source / why missing", "CV(RMSE) source", empty=""),
         Column("run_id", "run_id", "run\\_id"),
@@ -135,7 +146,13 @@ def sensitivity_table(study: StudyResults, axis: str, acc: Accuracy) -> Table:
                      "hold no dry-arc series.")
     if any(not np.isfinite(r["xi"]) for r in rows):
         notes.append("ξ – : no bend loss coefficient stored (no steady window, or the run was unstable).")
-    gained = [r["run_id"] for r in rows if r["xi"] < 0]
+    if any(np.isfinite(r["xi_ci95"]) for r in rows):
+        notes.append(XI_INTERVAL_NOTE)
+    unresolved = [r["run_id"] for r in rows if abs(r["xi"]) <= r["xi_ci95"]]
+    gained = [r["run_id"] for r in rows if r["xi"] < 0 and r["run_id"] not in unresolved]
+    if unresolved:
+        notes.append(f"ξ not resolved (run {', '.join(unresolved)}): its 95% interval holds 0, so that run cannot "
+                     f"tell its bend loss from none.")
     if gained:
         notes.append(f"ξ < 0 (run {', '.join(gained)}): the flow gained head through the bend, which no bend does; "
                      f"that run's energy balance is a numerical error, whatever its flow class.")
@@ -170,6 +187,14 @@ def sensitivity_figure(study: StudyResults, axis: str, quantity: str, folder: Pa
     if ok.any():
         ax.plot(x[ok], y[ok], "o-", color="#0072B2",
                 label="SPH β_invert (wave reaches the invert)" if quantity == "beta" else "SPH")
+    bars = np.zeros(len(rows), bool)
+    if quantity == "xi" and "xi_std_error" in rows:
+        half = XI_T95 * rows["xi_std_error"].to_numpy(float)
+        bars = ok & np.isfinite(half)
+        if bars.any():
+            ax.errorbar(x[bars], y[bars], yerr=half[bars], fmt="none", ecolor="#0072B2", capsize=3,
+                        label="95% confidence interval")
+            ax.axhline(0.0, color="#777777", lw=0.8)
     crown_ok = np.zeros(len(rows), bool)
     recomputed = angles["crown_recomputed"].to_numpy(bool)
     if quantity == "beta":
@@ -204,6 +229,9 @@ def sensitivity_figure(study: StudyResults, axis: str, quantity: str, folder: Pa
         if no_invert:
             caption += (f" No β_invert at {spec['symbol']} = {', '.join(no_invert)}: not reached, or not recorded "
                         "(files written before 2026-12-17 hold no dry-arc series).")
+    if bars.any():
+        caption += (" Bars: ξ's 95% confidence intervals (batch means over the steady window, 4 batches, Student's "
+                    "t); a bar that crosses 0 is a loss the run did not resolve.")
     missing = [f"{v:g}" for v, gone in zip(x, lost) if gone]
     if missing:
         caption += f" No value (▽ on the top edge): {spec['symbol']} = {', '.join(missing)}."

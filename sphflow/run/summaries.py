@@ -8,6 +8,7 @@ than the one asked for.
 from __future__ import annotations
 
 import json
+import math
 
 import xarray as xr
 
@@ -29,7 +30,10 @@ def conduit_summary_lines(ds: xr.Dataset, flow_class: str) -> list[str]:
     lines.append(f"beta (invert)    {_number(float(ds['beta_invert']), ' deg')}  the paper's beta: the wave that "
                  f"crossed the crown reaches the invert")
     lines.append(f"beta (crown)     {_number(float(ds['beta_crown']), ' deg')}  the outer-wall wave reaches the crown")
-    lines.append(f"xi               {_number(float(ds['xi']))}")
+    xi_line = f"xi               {_number(float(ds['xi']))}"
+    if "xi_std_error" in ds and math.isfinite(float(ds["xi_std_error"])):
+        xi_line += f" (standard error {float(ds['xi_std_error']):.2g})"
+    lines.append(xi_line)
     xi_warning = evidence.get("xi_warning")
     if xi_warning:
         lines.append(f"                 warning: {xi_warning}")
