@@ -10,10 +10,15 @@ the batch means over sqrt(batches). Unlike the sample standard deviation over sq
 stays right for correlated samples once a batch outlasts their correlation. The heads of the
 bend vary slowly (over 0.1-0.4 s), so the batches are long: 4 of them, 0.1 s each in a 0.4 s
 steady window. With 8 batches the kept runs' two steady windows differed by 2.1 times (in
-variance) what the standard errors predicted; with 4, by 1.35 times (tests/test_bend_loss.py).
+variance) what the standard errors predicted; with 4, by 1.35 times (tests/test_steady_replay.py).
 It is what separates a loss the run resolved from one it did not: three 7 mm runs that differ
 only at round-off gave xi = 0.0113, 0.0076 and -0.0028 (standard deviation 0.0073), and the
 last one's standard error is 0.0066.
+
+CV(RMSE) = sqrt( sum_i (z_i,SPH - z_i,m)^2 / N ) / ( sum_i z_i,m / N ) over the reference
+points (the reference paper uses N = 8 sections along the inner wall of the bend). The reference is a CSV
+with columns ``theta_deg,z_m`` (bend sections) or ``s_m,z_m`` (positions along the
+centreline, for points outside the bend), either measured data or another run's profile.
 """
 
 from __future__ import annotations
@@ -60,7 +65,7 @@ def bend_loss_warning(xi: float, std_error: float = math.nan) -> str:
     below 0, or when there is no standard error to weigh it by. When the interval holds 0 the
     run did not resolve the loss, and the warning says that instead: the run where xi < 0 first
     appeared (the calibration case at dp = 15 mm and Courant 0.7, still stable and helical) gave
-    xi = -0.83 with a standard error of 0.48, so not even its sign is established.
+    xi = -0.83 with a standard error of 0.53, so not even its sign is established.
     """
     if not math.isfinite(xi):
         return ""

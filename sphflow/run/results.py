@@ -51,8 +51,8 @@ def results_dataset(config: RunConfig, setup: SceneSetup[ConduitFacts], sim, rec
         cv, why = profile_cv_rmse(axis, positions, z_ref, recorder.theta, recorder.s, mean_surface[:, 0])
         if why:
             evidence["cv_rmse"] = why
-    results = {"flow_class": int(flow_class), "beta": angles["beta_invert"], **angles, "xi": xi, "xi_std_error": found.xi_std_error,
-               "cv_rmse": cv,
+    results = {"flow_class": int(flow_class), "beta": angles["beta_invert"], **angles, "xi": xi,
+               "xi_std_error": found.xi_std_error, "cv_rmse": cv,
                "steady_from": float(arrays["time"][steady.start]) if steady is not None else math.nan,
                "gauge_depth_mean": gauge_mean, "discharge_mean": discharge_mean,
                **achieved_inflow(gauge_mean, discharge_mean, facts.h0, D, config.fluid.gravity,
