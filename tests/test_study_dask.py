@@ -285,3 +285,27 @@ def test_a_worker_killed_in_a_real_sph_run_does_not_lose_the_run(tmp_path):
     assert result.exit_code == 0, [o.message for o in result.failed]
     for spec in study.runs:
         assert run_file_status(tmp_path / "results" / "real" / "runs" / f"{spec.run_id}.nc")[0] == "complete"
+
+
+def test_a_cluster_without_a_dashboard_leaves_port_8787_alone():
+    # The scheduler serves health and metrics routes even without a dashboard; on 8787 by
+    # default, so a second sweep beside a first (the suite's two workers) warned that the port
+    # was taken. Without a dashboard they go to a free port.
+    import socket
+    import warnings
+
+    holder = socket.socket()
+    try:
+        holder.bind(("127.0.0.1", 8787))
+        holder.listen()
+    except OSError:
+        holder.close()
+        pytest.skip("port 8787 is taken by another process; the test needs it to itself")
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            executor = DaskExecutor(workers=1, threads_per_worker=1, dashboard_address=None)
+            executor.close()
+    finally:
+        holder.close()
+    assert not [w for w in caught if "8787" in str(w.message)]

@@ -432,6 +432,11 @@ class DaskExecutor:
             options = dict(threads_per_worker=threads, processes=True, host="127.0.0.1",
                            dashboard_address=dashboard, resources={RUN_RESOURCE: 1},
                            env={"NUMBA_NUM_THREADS": str(threads)})
+            if dashboard is None:
+                # the scheduler serves its health and metrics routes even without a dashboard, on
+                # 8787 unless told: a free port instead, so that two sweeps at once (the test
+                # suite's workers) do not warn "Port 8787 is already in use"
+                options["scheduler_kwargs"] = {"dashboard_address": "127.0.0.1:0"}
             if self.gpus:
                 self._cluster = _pinned_cluster_class()(self.gpus, **options)
             else:
