@@ -57,6 +57,23 @@ def bend_loss_std_error(head_difference: np.ndarray, mean_velocity: float, gravi
     return float(np.std(batch_means, ddof=1) / math.sqrt(XI_BATCHES)) / (mean_velocity**2 / (2.0 * gravity))
 
 
+#: What a loss coefficient's interval says (:func:`bend_loss_verdict`).
+XI_UNRESOLVED = "unresolved"
+XI_GAINED_HEAD = "gained head"
+
+
+def bend_loss_verdict(xi: float, std_error: float = math.nan) -> str:
+    """"" when nothing is wrong with xi; :data:`XI_UNRESOLVED` when its 95% confidence interval
+    holds 0; :data:`XI_GAINED_HEAD` when xi < 0 beyond that interval, or with no standard error
+    to weigh it by. The rule :func:`bend_loss_warning` words and the report's tables apply."""
+    if not math.isfinite(xi):
+        return ""
+    half_width = XI_T95 * std_error
+    if math.isfinite(half_width) and abs(xi) <= half_width:
+        return XI_UNRESOLVED
+    return XI_GAINED_HEAD if xi < 0 else ""
+
+
 def bend_loss_warning(xi: float, std_error: float = math.nan) -> str:
     """Why a loss coefficient is not to be believed, or "" when nothing is wrong with it.
 
@@ -67,14 +84,13 @@ def bend_loss_warning(xi: float, std_error: float = math.nan) -> str:
     appeared (the calibration case at dp = 15 mm and Courant 0.7, still stable and helical) gave
     xi = -0.83 with a standard error of 0.53, so not even its sign is established.
     """
-    if not math.isfinite(xi):
-        return ""
+    verdict = bend_loss_verdict(xi, std_error)
     half_width = XI_T95 * std_error
-    if math.isfinite(half_width) and abs(xi) <= half_width:
+    if verdict == XI_UNRESOLVED:
         return (f"xi = {xi:.3g} is not resolved: its 95% confidence interval over the steady window, "
                 f"{xi - half_width:.3g} to {xi + half_width:.3g}, holds 0, so this run cannot "
                 f"tell its bend loss from none{' (nor that the flow gained head)' if xi < 0 else ''}")
-    if xi < 0:
+    if verdict == XI_GAINED_HEAD:
         interval = (f" (95% confidence interval {xi - half_width:.3g} to {xi + half_width:.3g})"
                     if math.isfinite(half_width) else "")
         return (f"xi = {xi:.3g} < 0{interval}: the flow gained head through the bend, which no bend does; "

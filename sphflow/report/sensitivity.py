@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from ..diagnostics.classify import class_name
-from ..diagnostics.loss import XI_T95
+from ..diagnostics.loss import XI_GAINED_HEAD, XI_T95, XI_UNRESOLVED, bend_loss_verdict
 from .accuracy import Accuracy
 from .collect import StudyResults
 from .figures import MEASURED_BETA_DEG, SavedFigure, is_calibration_case, new_figure, save_figure, slug
@@ -98,9 +98,9 @@ XI_INTERVAL_NOTE = ("ξ ±: the half-width of ξ's 95% confidence interval, from
                     "the steady window (4 batches, Student's t); – where the run file predates it or there is no ξ.")
 
 
-def _xi_half_width(row) -> float:
-    std_error = row.get("xi_std_error", math.nan)
-    return XI_T95 * float(std_error) if np.isfinite(std_error) else math.nan
+def _xi_std_error(row) -> float:
+    """The run's xi_std_error; NaN for a study table of files that predate it."""
+    return float(row.get("xi_std_error", math.nan))
 
 
 def sensitivity_table(study: StudyResults, axis: str, acc: Accuracy) -> Table:
@@ -118,7 +118,9 @@ def sensitivity_table(study: StudyResults, axis: str, acc: Accuracy) -> Table:
             "cv_source": acc.source.get(rid, "") or acc.reason.get(rid, ""),
             "beta_invert_deg": angles.at[rid, "beta_invert"],
             "beta_crown_deg": f"{crown:.1f}*" if angles.at[rid, "crown_recomputed"] else crown,
-            "xi": row["xi"], "xi_ci95": _xi_half_width(row), "flow_class": class_name(row["flow_class"]),
+            "xi": row["xi"], "xi_ci95": XI_T95 * _xi_std_error(row),
+            "xi_verdict": bend_loss_verdict(row["xi"], _xi_std_error(row)),
+            "flow_class": class_name(row["flow_class"]),
             "run_id": rid,
         })
     paper_table = "Table 1" if axis == "numerics.alpha" else "Table 2"
@@ -148,8 +150,8 @@ def sensitivity_table(study: StudyResults, axis: str, acc: Accuracy) -> Table:
         notes.append("ξ – : no bend loss coefficient stored (no steady window, or the run was unstable).")
     if any(np.isfinite(r["xi_ci95"]) for r in rows):
         notes.append(XI_INTERVAL_NOTE)
-    unresolved = [r["run_id"] for r in rows if abs(r["xi"]) <= r["xi_ci95"]]
-    gained = [r["run_id"] for r in rows if r["xi"] < 0 and r["run_id"] not in unresolved]
+    unresolved = [r["run_id"] for r in rows if r["xi_verdict"] == XI_UNRESOLVED]
+    gained = [r["run_id"] for r in rows if r["xi_verdict"] == XI_GAINED_HEAD]
     if unresolved:
         notes.append(f"ξ not resolved (run {', '.join(unresolved)}): its 95% interval holds 0, so that run cannot "
                      f"tell its bend loss from none.")
