@@ -26,8 +26,9 @@ steps the list is built with a skin of WHOLE_STEP_SKIN s, and reused only if twi
 move since t^n (:func:`largest_displacement`) is within it; else a list of radius 2h is built
 at the present positions. Either way it holds every pair within 2h then, in the cells' order.
 
-The scan writes without a branch: every candidate's index is stored at the cursor, and the
-cursor moves on only if the candidate is within the radius (stream compaction). Which pairs
+The scan writes without a branch per candidate, eight candidates at a time: their indices
+within the radius are stored at the cursor, in order, and the cursor moves on by their count
+(stream compaction, :mod:`.block_scan`). Which pairs
 are candidates is the symmetric loop's rule (see pair_loop): the moving sources of the forward
 half-shell and the wall sources of the whole block, each pair once. Buffer-buffer pairs are
 listed too (the scan reads no kinds); the loop skips them.
@@ -49,6 +50,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .block_scan import LANES, scan_row
 from .state import BUFFER, FLUID, GONE
 
 #: Capacity of each slab's region over the sources its layers listed in the previous step: the
@@ -57,8 +59,8 @@ HEADROOM = 1.25
 #: Capacity per moving particle when no previous count exists (the first step, a new plan's
 #: first step after a restart): about twice what the developed flows list.
 FIRST_GUESS_PER_PARTICLE = 24
-#: Extra slots per region: a row of candidates is written before the cursor is known, so a
-#: region needs one row's worth beyond what it keeps.
+#: Extra slots per region: a block of block_scan.LANES candidates is written before the cursor
+#: is known, so a region needs a block's worth beyond what it keeps; the rest is headroom.
 ROW_SLACK = 1024
 #: The skin on a step that ends with the Shepard filter, relative to s: the filter then runs
 #: over the step's list at t^(n+1), after the whole step has moved each particle by about
@@ -159,15 +161,10 @@ def list_sources(slab_edges, worker_start, slab_order, x, y, z, cell, cell_start
                             if source == 0 and zc == c2 and yc == c1:  # own row: only what follows i
                                 j_first = i + 1
                             j_end = cell_start[row + x_last + 1]
-                            if cursor + np.uint64(j_end - j_first) > limit:
+                            if cursor + np.uint64(j_end - j_first + LANES) > limit:
                                 full = True
-                            else:
-                                for j in range(np.uint64(j_first), np.uint64(j_end)):
-                                    dx = x_i - x[j]
-                                    dy = y_i - y[j]
-                                    dz = z_i - z[j]
-                                    sources[cursor] = j
-                                    cursor += np.uint64(dx * dx + dy * dy + dz * dz < radius2)
+                            elif j_end > j_first:
+                                cursor = scan_row(j_first, j_end, x_i, y_i, z_i, x, y, z, radius2, sources, cursor)
                 ends[i] = cursor
                 layer_listed[c2] += np.int64(cursor - first_of_i)
                 if full:
