@@ -61,9 +61,11 @@ def scan_block(typingctx, x, y, z, b, end, x_i, y_i, z_i, radius2, sources, curs
     b, end and cursor are uint64; the caller guarantees b + LANES <= len(x) and LANES free
     slots from ``cursor`` on. Writes ``sources[cursor:cursor + LANES]`` whatever it keeps.
     """
-    coordinates = types.Array(types.float64, 1, "C")
-    index_array = types.Array(types.int32, 1, "C")
-    if (any(a != coordinates for a in (x, y, z)) or any(a != index_array for a in (sources, lane_table))
+    def vector_of(a, dtype):  # mutable or not (the lane table is a compiled-in constant)
+        return isinstance(a, types.Array) and a.dtype == dtype and a.ndim == 1 and a.layout == "C"
+
+    if (not all(vector_of(a, types.float64) for a in (x, y, z))
+            or not all(vector_of(a, types.int32) for a in (sources, lane_table))
             or any(v != types.float64 for v in (x_i, y_i, z_i, radius2))
             or any(v != types.uint64 for v in (b, end, cursor))):
         return None  # numba then reports the arguments it could not type
