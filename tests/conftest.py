@@ -23,8 +23,8 @@ instead. It changes no result: the thread count and the split of every loop over
 the same, so the same floating-point operations run in the same order. Subprocesses started by
 tests inherit it. ``setdefault``: a developer's own setting wins.
 
-The kernels compile once per session: they are ``cache=True`` (numba's on-disk cache,
-``sphflow/sph/__pycache__``), and as the session starts, the controller runs
+The kernels compile once per session: they are ``cache=True`` (numba's on-disk cache, in the
+folder of this version of the source that importing sphflow picks, sphflow.kernel_cache), and as the session starts, the controller runs
 tests/warm_numba_cache.py, which compiles every kernel signature the tests use (that script says
 why two processes must not compile them at once). The workers and the CLI subprocesses the tests
 start then load them. The warm-up is one process on one core (about 2 minutes on CI's two), so

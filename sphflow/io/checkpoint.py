@@ -24,7 +24,6 @@ does). Any other checkpoint is ignored with the reason, and the run starts over.
 
 from __future__ import annotations
 
-import hashlib
 import pickle
 import sys
 from datetime import datetime, timezone
@@ -32,6 +31,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from ..data import package_folder
+from ..kernel_cache import folder_digest
 from .runfile import atomic_write, package_versions
 
 #: Bumped whenever what a checkpoint holds changes shape (2: a RunState, sphflow.run.run_state).
@@ -48,15 +48,6 @@ def checkpoint_path(run_path) -> Path:
     """Where the checkpoint of the run whose file is ``run_path`` lives."""
     run_path = Path(run_path)
     return run_path.with_name(run_path.stem + SUFFIX)
-
-
-def folder_digest(folder) -> str:
-    """sha256 (first 16 hex digits) of the names and contents of the .py files under ``folder``."""
-    folder = Path(folder)
-    digest = hashlib.sha256()
-    for path in sorted(folder.rglob("*.py")):
-        digest.update(path.relative_to(folder).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
-    return digest.hexdigest()[:16]
 
 
 @lru_cache(maxsize=1)
