@@ -18,7 +18,8 @@ mask's shifts and the table's index stay scalar), so the block is written as LLV
 
 The squared distance is ((dx dx + dy dy) + dz dz), each operation rounded: it may differ from
 a contracted (fused) form by an ulp, which can only move a candidate lying at the radius
-2h + skin itself, never one the pair loop keeps (within 2h, well inside the skin's margin).
+2h + skin itself, never one the pair loop keeps (within 2h: the radius exceeds 2h by at least
+pair_list.ROUNDING h = 1e-9 h, some ten million ulps of r^2).
 The lists are therefore the same as the scalar scan's up to such candidates, and the rates the
 same bit for bit (tests/test_block_scan.py, tests/test_pair_list.py).
 
