@@ -27,6 +27,7 @@ import hashlib
 import os
 import shutil
 import sys
+from functools import lru_cache
 from pathlib import Path
 
 #: Versions of the compiled kernels kept (a folder is about 6 MB).
@@ -45,23 +46,36 @@ def folder_digest(folder) -> str:
     return digest.hexdigest()[:16]
 
 
+@lru_cache(maxsize=1)
+def package_digest() -> str:
+    """:func:`folder_digest` of this sphflow package, read once per process: when sphflow is
+    imported (:func:`use_versioned_cache`), so that a source file edited while a long run goes
+    on does not pass for the code it runs; resumed runs check their checkpoints against it too."""
+    return folder_digest(Path(__file__).resolve().parent)
+
+
 def user_cache_root() -> Path:
     """``$XDG_CACHE_HOME/sphflow/numba`` (``~/.cache`` when unset)."""
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(base) / "sphflow" / "numba"
 
 
-def use_versioned_cache(package=Path(__file__).resolve().parent, root=None, keep: int = KEEP) -> Path | None:
-    """Point numba's cache at ``root/<folder_digest(package)>`` (module docstring) and return
+def use_versioned_cache(package=None, root=None, keep: int = KEEP) -> Path | None:
+    """Point numba's cache at ``root/<folder_digest(package)>`` (module docstring; ``package``
+    None: this one, :func:`package_digest`) and return
     that folder; None, changing nothing, when the user set ``NUMBA_CACHE_DIR`` or the folder
     cannot be made. Must run before the kernels' modules are imported: numba picks a function's
     cache folder when it decorates it."""
+    try:  # first, whatever the user chose: the digest is the code this process runs
+        digest = package_digest() if package is None else folder_digest(package)
+    except OSError:
+        return None
     chosen = os.environ.get("NUMBA_CACHE_DIR")
     if chosen and chosen != os.environ.get(MARK):
         return None
     root = Path(root) if root is not None else user_cache_root()
     try:
-        folder = root / folder_digest(package)
+        folder = root / digest
         folder.mkdir(parents=True, exist_ok=True)
         os.utime(folder)  # the folders used last are the ones kept
     except OSError:

@@ -27,11 +27,9 @@ from __future__ import annotations
 import pickle
 import sys
 from datetime import datetime, timezone
-from functools import lru_cache
 from pathlib import Path
 
-from ..data import package_folder
-from ..kernel_cache import folder_digest
+from ..kernel_cache import folder_digest, package_digest
 from .runfile import atomic_write, package_versions
 
 #: Bumped whenever what a checkpoint holds changes shape (2: a RunState, sphflow.run.run_state).
@@ -50,14 +48,10 @@ def checkpoint_path(run_path) -> Path:
     return run_path.with_name(run_path.stem + SUFFIX)
 
 
-@lru_cache(maxsize=1)
 def source_digest() -> str:
-    """:func:`folder_digest` of the installed sphflow package, read once per process.
-
-    It is read when this module is imported (below), that is when a run is about to start, so
-    that a source file edited while a long run goes on does not pass for the code it runs.
-    """
-    return folder_digest(package_folder())
+    """:func:`folder_digest` of the installed sphflow package, read once per process, when sphflow
+    is imported (sphflow.kernel_cache.package_digest, which also names numba's cache folder)."""
+    return package_digest()
 
 
 def _header(run_id: str) -> dict:
@@ -119,8 +113,6 @@ def remove_checkpoint(path) -> None:
     except OSError as err:  # a stale checkpoint costs disk, never a result
         print(f"sphflow: checkpoint {path} not removed ({err})", file=sys.stderr)
 
-
-source_digest()
 
 __all__ = ["FORMAT", "DEFAULT_EVERY_S", "SUFFIX", "folder_digest", "source_digest", "checkpoint_path", "write_checkpoint", "read_checkpoint",
            "checkpoint_info", "remove_checkpoint"]
