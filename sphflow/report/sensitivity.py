@@ -113,13 +113,13 @@ def sensitivity_table(study: StudyResults, axis: str, acc: Accuracy) -> Table:
     for rid, row in one_at_a_time(study, axis).iterrows():
         cv = acc.cv.get(rid, math.nan)
         crown = angles.at[rid, "beta_crown"]
+        xi_se = _xi_std_error(row)
         rows.append({
             key: row[axis] * spec["scale"], "cv_rmse_percent": 100 * cv if np.isfinite(cv) else math.nan,
             "cv_source": acc.source.get(rid, "") or acc.reason.get(rid, ""),
             "beta_invert_deg": angles.at[rid, "beta_invert"],
             "beta_crown_deg": f"{crown:.1f}*" if angles.at[rid, "crown_recomputed"] else crown,
-            "xi": row["xi"], "xi_ci95": XI_T95 * _xi_std_error(row),
-            "xi_verdict": bend_loss_verdict(row["xi"], _xi_std_error(row)),
+            "xi": row["xi"], "xi_ci95": XI_T95 * xi_se, "xi_verdict": bend_loss_verdict(row["xi"], xi_se),
             "flow_class": class_name(row["flow_class"]),
             "run_id": rid,
         })
